@@ -1,0 +1,216 @@
+//! A marker take: labelled 3D marker trajectories with validity, residuals, analog
+//! channels and events, as optical capture systems record them.
+
+use crate::params::Parameters;
+use crate::units::Conventions;
+use glam::Vec3;
+
+/// Labelled marker trajectories at one frame rate, with the analog data and events
+/// recorded beside them.
+///
+/// Positions are stored frame-major (`frame * marker_count() + marker`), in metres, Z up.
+/// A marker that the system did not see in a frame is *invalid*: its stored position is
+/// meaningless (zero) and [`MarkerTake::position`] returns `None`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerTake {
+    /// Frames per second of the marker data.
+    pub frame_rate: f64,
+    /// The file's number for the first frame (C3D counts from 1).
+    pub first_frame: u32,
+    /// Marker labels, with any subject prefix kept (`Male:LFWT`); see [`split_subject`].
+    pub labels: Vec<String>,
+    /// One description per marker (often empty).
+    pub descriptions: Vec<String>,
+    /// Positions in metres, Z up, frame-major.
+    pub positions: Vec<Vec3>,
+    /// Whether each position was measured, frame-major like `positions`.
+    pub valid: Vec<bool>,
+    /// Residual of each measured position in metres (the fit error the capture system
+    /// reports; 0 where it reports none), frame-major.
+    pub residuals: Vec<f32>,
+    /// Which cameras saw each position (one bit per camera, as C3D stores it), frame-major.
+    pub camera_masks: Vec<u8>,
+    /// Analog channels (force plates, EMG...), sampled at their own rate.
+    pub analog: Analog,
+    /// Events (foot strikes, toe offs, user marks).
+    pub events: Vec<Event>,
+    /// The unit and axes the source file stored coordinates in; writers use it as their
+    /// default so a round trip keeps the file's convention.
+    pub source: Conventions,
+    /// The file's raw parameter groups, kept so that rewriting a C3D loses nothing.
+    pub parameters: Parameters,
+}
+
+/// Analog channels recorded with a take.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Analog {
+    /// Samples per second (an integer multiple of the marker rate in C3D files).
+    pub rate: f64,
+    /// The channels, in file order.
+    pub channels: Vec<AnalogChannel>,
+    /// Samples per channel.
+    pub sample_count: usize,
+    /// Scaled values (in each channel's unit), channel-major:
+    /// `values[channel * sample_count + sample]`.
+    pub values: Vec<f32>,
+    /// The global scale applied to every channel (C3D `ANALOG:GEN_SCALE`).
+    pub general_scale: f32,
+}
+
+/// One analog channel.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AnalogChannel {
+    /// Channel label (`Fx1`, `EMG_RF`).
+    pub label: String,
+    /// Free description.
+    pub description: String,
+    /// Unit of the scaled values (`N`, `V`).
+    pub unit: String,
+    /// Per-channel scale from stored to real values (C3D `ANALOG:SCALE`).
+    pub scale: f32,
+    /// Offset subtracted from stored values before scaling (C3D `ANALOG:OFFSET`).
+    pub offset: f32,
+}
+
+impl Analog {
+    /// The samples of one channel.
+    pub fn channel(&self, channel: usize) -> &[f32] {
+        &self.values[channel * self.sample_count..(channel + 1) * self.sample_count]
+    }
+}
+
+/// A labelled instant in a take.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Event {
+    /// What happened (`Foot Strike`).
+    pub label: String,
+    /// Where or for whom (`Left`, `Right`, `General`).
+    pub context: String,
+    /// Free description.
+    pub description: String,
+    /// Seconds from the start of the trial, as the file states it.
+    pub time: f64,
+}
+
+impl MarkerTake {
+    /// A take of `frames` frames for the given markers, every position invalid, with
+    /// no analog data or events, in a millimetre Z-up source convention.
+    pub fn new(frame_rate: f64, labels: Vec<String>, frames: usize) -> MarkerTake {
+        let n = labels.len() * frames;
+        MarkerTake {
+            frame_rate,
+            first_frame: 1,
+            descriptions: vec![String::new(); labels.len()],
+            labels,
+            positions: vec![Vec3::ZERO; n],
+            valid: vec![false; n],
+            residuals: vec![0.0; n],
+            camera_masks: vec![0; n],
+            analog: Analog::default(),
+            events: Vec::new(),
+            source: Conventions {
+                unit: crate::units::LengthUnit::Millimetre,
+                up: crate::units::UpAxis::Z,
+            },
+            parameters: Parameters::default(),
+        }
+    }
+
+    /// Number of markers.
+    pub fn marker_count(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// Number of frames.
+    pub fn frame_count(&self) -> usize {
+        self.positions.len().checked_div(self.labels.len()).unwrap_or(self.empty_frame_count())
+    }
+
+    /// With no markers the frame count cannot be derived from positions; C3D files with
+    /// only analog data still have frames, which the analog samples tell.
+    fn empty_frame_count(&self) -> usize {
+        if self.frame_rate > 0.0 && self.analog.rate > 0.0 {
+            let per_frame = (self.analog.rate / self.frame_rate).round().max(1.0) as usize;
+            self.analog.sample_count / per_frame
+        } else {
+            0
+        }
+    }
+
+    /// Duration of the take in seconds (frame count over frame rate).
+    pub fn duration(&self) -> f64 {
+        if self.frame_rate > 0.0 { self.frame_count() as f64 / self.frame_rate } else { 0.0 }
+    }
+
+    /// The position of a marker in a frame, or `None` where it was not measured.
+    pub fn position(&self, frame: usize, marker: usize) -> Option<Vec3> {
+        let i = frame * self.labels.len() + marker;
+        self.valid[i].then(|| self.positions[i])
+    }
+
+    /// Sets a measured position (marking it valid).
+    pub fn set_position(&mut self, frame: usize, marker: usize, p: Vec3) {
+        let i = frame * self.labels.len() + marker;
+        self.positions[i] = p;
+        self.valid[i] = true;
+    }
+
+    /// Marks a position as not measured.
+    pub fn clear_position(&mut self, frame: usize, marker: usize) {
+        let i = frame * self.labels.len() + marker;
+        self.positions[i] = Vec3::ZERO;
+        self.valid[i] = false;
+        self.residuals[i] = 0.0;
+        self.camera_masks[i] = 0;
+    }
+
+    /// The index of the marker with this label, compared without the subject prefix
+    /// when the exact label is absent (`LFWT` finds `Male:LFWT`).
+    pub fn marker_index(&self, label: &str) -> Option<usize> {
+        self.labels.iter().position(|l| l == label).or_else(|| {
+            let (_, bare) = split_subject(label);
+            self.labels.iter().position(|l| split_subject(l).1 == bare)
+        })
+    }
+
+    /// The share of marker positions that are valid, in 0..=1.
+    pub fn valid_ratio(&self) -> f64 {
+        if self.valid.is_empty() {
+            return 0.0;
+        }
+        self.valid.iter().filter(|&&v| v).count() as f64 / self.valid.len() as f64
+    }
+}
+
+/// Splits a label into its subject prefix and the bare marker name, at the last `:`
+/// (`"Male:LFWT"` is `(Some("Male"), "LFWT")`, `"LFWT"` is `(None, "LFWT")`).
+pub fn split_subject(label: &str) -> (Option<&str>, &str) {
+    match label.rsplit_once(':') {
+        Some((subject, name)) => (Some(subject), name),
+        None => (None, label),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_match_without_subject_prefix() {
+        let take = MarkerTake::new(100.0, vec!["Justin:LFWT".into(), "RFWT".into()], 3);
+        assert_eq!(take.marker_index("LFWT"), Some(0));
+        assert_eq!(take.marker_index("Male:RFWT"), Some(1));
+        assert_eq!(take.marker_index("C7"), None);
+        assert_eq!(take.frame_count(), 3);
+        assert!((take.duration() - 0.03).abs() < 1e-12);
+    }
+
+    #[test]
+    fn cleared_positions_are_not_positions() {
+        let mut take = MarkerTake::new(100.0, vec!["A".into()], 2);
+        take.set_position(1, 0, Vec3::ONE);
+        assert_eq!(take.valid_ratio(), 0.5);
+        take.clear_position(1, 0);
+        assert_eq!(take.position(1, 0), None);
+    }
+}

@@ -1,0 +1,168 @@
+/*!
+Readers and writers for motion-capture files, one module per format, all over the
+`mocap-core` data model: a reader converts the file's units and axes into metres, Z up,
+and a writer converts back out.
+
+| format | module | reads | writes |
+|---|---|---|---|
+| C3D (Intel, DEC, MIPS; int and float) | [`c3d`] | markers, analog, events, every parameter | Intel float or int16 |
+| TRC (OpenSim / Motion Analysis) | [`trc`] | markers | markers |
+
+Readers never panic on hostile input: every count is checked against the bytes present
+before anything is allocated from it. Recoverable oddities (a header that disagrees with
+the parameters, a truncated last frame) become [`Warning`]s; the rest are [`Error`]s
+that say what is wrong and at which byte.
+
+# Example
+```
+use mocap_formats::{c3d, ReadOptions, WriteOptions};
+use mocap_core::{MarkerTake, Vec3};
+
+let mut take = MarkerTake::new(100.0, vec!["LFWT".into()], 2);
+take.set_position(1, 0, Vec3::new(0.5, 0.25, 1.0));
+let mut bytes = Vec::new();
+c3d::write(&take, &mut bytes, &WriteOptions::default()).unwrap();
+let back = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+assert_eq!(back.take.position(0, 0), None);
+assert!((back.take.position(1, 0).unwrap() - Vec3::new(0.5, 0.25, 1.0)).length() < 1e-6);
+```
+*/
+#![deny(missing_docs)]
+
+pub mod c3d;
+mod error;
+pub mod trc;
+
+pub use error::{Error, Warning, Warnings};
+
+use mocap_core::{LengthUnit, MarkerTake, UpAxis};
+use std::fmt;
+use std::io::Write;
+use std::path::Path;
+
+/// A file format this crate knows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Format {
+    /// C3D binary marker/analog files.
+    C3d,
+    /// TRC marker text files.
+    Trc,
+}
+
+impl Format {
+    /// The format a path's extension names (case-insensitive), if any.
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        match ext.as_str() {
+            "c3d" => Some(Format::C3d),
+            "trc" => Some(Format::Trc),
+            _ => None,
+        }
+    }
+
+    /// The lower-case name used in messages and JSON (`c3d`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::C3d => "c3d",
+            Format::Trc => "trc",
+        }
+    }
+}
+
+impl fmt::Display for Format {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// How to read a file: overrides for what the file declares.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ReadOptions {
+    /// Treat stored coordinates as this unit, whatever the file says.
+    pub unit: Option<LengthUnit>,
+    /// Treat this axis as up, whatever the file says.
+    pub up: Option<UpAxis>,
+}
+
+/// How to write a file.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct WriteOptions {
+    /// Unit to store coordinates in; by default the take's source unit.
+    pub unit: Option<LengthUnit>,
+    /// Up axis to store coordinates in; by default the take's source axis.
+    pub up: Option<UpAxis>,
+    /// C3D only: how to store point and analog values.
+    pub c3d_storage: c3d::Storage,
+}
+
+/// A marker take read from a file, with what the file declared and what was odd.
+#[derive(Clone, Debug)]
+pub struct MarkerFile {
+    /// The take, in metres, Z up.
+    pub take: MarkerTake,
+    /// The unit text the file declares (`mm`), or `None` when it declares none.
+    pub declared_units: Option<String>,
+    /// What the reader recovered from.
+    pub warnings: Warnings,
+}
+
+/// Reads a marker file, choosing the reader by extension.
+pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    match format {
+        Format::C3d => c3d::read_bytes(&bytes, options),
+        Format::Trc => trc::read_bytes(&bytes, options),
+    }
+}
+
+/// Writes a marker take, choosing the writer by extension. The file is written to a
+/// temporary file beside the target and renamed over it only when complete, so a
+/// failed write never leaves a half-written file.
+pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> Result<(), Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    write_atomically(path, |out| match format {
+        Format::C3d => c3d::write(take, out, options),
+        Format::Trc => trc::write(take, out, options),
+    })
+}
+
+/// Runs `write` into a temporary file next to `path`, then renames it to `path`.
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), Error>,
+) -> Result<(), Error> {
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().ok_or_else(|| {
+        Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"))
+    })?;
+    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    let result = (|| {
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
+        write(&mut out)?;
+        let file = out.into_inner().map_err(|e| Error::io(&tmp, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+fn unknown_extension(path: &Path) -> Error {
+    Error::io(
+        path,
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "unknown file extension (expected .c3d or .trc)",
+        ),
+    )
+}
+
+/// Writes all of `bytes`, mapping failures to [`Error::Io`].
+pub(crate) fn put(out: &mut impl Write, bytes: &[u8]) -> Result<(), Error> {
+    out.write_all(bytes).map_err(Error::from)
+}
