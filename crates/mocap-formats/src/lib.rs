@@ -29,6 +29,8 @@ assert!((back.take.position(1, 0).unwrap() - Vec3::new(0.5, 0.25, 1.0)).length()
 */
 #![deny(missing_docs)]
 
+pub mod amc;
+pub mod bvh;
 pub mod c3d;
 mod error;
 pub mod trc;
@@ -48,6 +50,12 @@ pub enum Format {
     C3d,
     /// TRC marker text files.
     Trc,
+    /// BVH skeletal animation (plain or gzip-compressed).
+    Bvh,
+    /// Acclaim ASF skeleton.
+    Asf,
+    /// Acclaim AMC motion (needs its ASF skeleton).
+    Amc,
 }
 
 impl Format {
@@ -57,6 +65,11 @@ impl Format {
         match ext.as_str() {
             "c3d" => Some(Format::C3d),
             "trc" => Some(Format::Trc),
+            "bvh" => Some(Format::Bvh),
+            "asf" => Some(Format::Asf),
+            "amc" => Some(Format::Amc),
+            // `take.bvh.gz`: the format is the extension before `.gz`.
+            "gz" => Format::from_path(Path::new(path.file_stem()?)),
             _ => None,
         }
     }
@@ -66,6 +79,9 @@ impl Format {
         match self {
             Format::C3d => "c3d",
             Format::Trc => "trc",
+            Format::Bvh => "bvh",
+            Format::Asf => "asf",
+            Format::Amc => "amc",
         }
     }
 }
@@ -114,6 +130,10 @@ pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Er
     match format {
         Format::C3d => c3d::read_bytes(&bytes, options),
         Format::Trc => trc::read_bytes(&bytes, options),
+        Format::Bvh | Format::Asf | Format::Amc => Err(Error::Unsupported {
+            format,
+            reason: "a skeletal file holds no markers".into(),
+        }),
     }
 }
 
@@ -125,6 +145,10 @@ pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> 
     write_atomically(path, |out| match format {
         Format::C3d => c3d::write(take, out, options),
         Format::Trc => trc::write(take, out, options),
+        Format::Bvh | Format::Asf | Format::Amc => Err(Error::Unsupported {
+            format,
+            reason: "markers cannot be written as a skeletal file".into(),
+        }),
     })
 }
 

@@ -1,0 +1,1 @@
+//! Acclaim ASF/AMC skeleton and motion. PLACEHOLDER: being written.

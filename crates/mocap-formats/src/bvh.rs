@@ -1,0 +1,1 @@
+//! BVH skeletal animation. PLACEHOLDER: being written.
