@@ -1,1 +1,102 @@
-fn main() {}
+//! The `mocap` command: a thin shell over `mocap-formats` (and, later, the solver).
+//! Each subcommand lives in `cmd/`, rendering in `output.rs`; exit codes are decided here.
+
+mod cmd;
+mod output;
+
+use clap::{Args, Parser, Subcommand};
+use mocap_core::{LengthUnit, UpAxis};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Inspect and convert motion-capture files.
+///
+/// Internally everything is metres, right-handed, Z up, seconds. Readers convert from
+/// what a file declares; `--units` and `--up` override it when a file lies or says
+/// nothing (TRC and BVH declare no axes, some C3D files no units).
+#[derive(Parser, Debug)]
+#[command(name = "mocap", version, about, long_about, max_term_width = 100)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+    /// Do not print warnings about odd but readable input.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Show what is in a file: rate, frames, markers, analog channels, events, joints.
+    Info(InfoArgs),
+    /// Convert between formats, chosen by extension (.c3d, .trc, .bvh, .bvh.gz, .asf, .amc).
+    ///
+    /// Marker files convert to marker files, skeletal files to skeletal files. The input
+    /// is never overwritten, and the output is written to a temporary file and renamed
+    /// into place only when complete.
+    Convert(ConvertArgs),
+}
+
+/// Overrides for what the input file declares.
+#[derive(Args, Debug, Clone, Copy)]
+struct InputConventions {
+    /// Length unit the input's coordinates are in, whatever it declares [mm, cm, m, in].
+    #[arg(long, value_name = "UNIT")]
+    units: Option<LengthUnit>,
+    /// Axis that points up in the input, whatever it declares [x, y, z].
+    #[arg(long, value_name = "AXIS")]
+    up: Option<UpAxis>,
+}
+
+#[derive(Args, Debug)]
+struct InfoArgs {
+    /// The file to describe.
+    file: PathBuf,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    json: bool,
+    /// Also list every parameter (C3D groups such as POINT, ANALOG, FORCE_PLATFORM).
+    #[arg(long)]
+    parameters: bool,
+    /// The ASF skeleton, when FILE is an AMC motion.
+    #[arg(long, value_name = "ASF")]
+    skeleton: Option<PathBuf>,
+    #[command(flatten)]
+    input: InputConventions,
+}
+
+#[derive(Args, Debug)]
+struct ConvertArgs {
+    /// The file to read.
+    input: PathBuf,
+    /// The file to write; its extension picks the format.
+    output: PathBuf,
+    /// The ASF skeleton, when INPUT is an AMC motion.
+    #[arg(long, value_name = "ASF")]
+    skeleton: Option<PathBuf>,
+    #[command(flatten)]
+    input_conventions: InputConventions,
+    /// Length unit to write [mm, cm, m, in] (default: the input's).
+    #[arg(long, value_name = "UNIT")]
+    to_units: Option<LengthUnit>,
+    /// Up axis to write [x, y, z] (default: the input's, or the output format's own).
+    #[arg(long, value_name = "AXIS")]
+    to_up: Option<UpAxis>,
+    /// Store C3D coordinates as 16-bit integers instead of floats (half the size).
+    #[arg(long)]
+    int16: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Info(args) => cmd::info::run(&args, cli.quiet),
+        Command::Convert(args) => cmd::convert::run(&args, cli.quiet),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("mocap: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -8,7 +8,9 @@ use glam::Vec3;
 /// Labelled marker trajectories at one frame rate, with the analog data and events
 /// recorded beside them.
 ///
-/// Positions are stored frame-major (`frame * marker_count() + marker`), in metres, Z up.
+/// Positions are stored frame-major (`frame * marker_count() + marker`), in metres, Z up;
+/// `positions`, `valid`, `residuals` and `camera_masks` all hold `frames * labels.len()`
+/// entries.
 /// A marker that the system did not see in a frame is *invalid*: its stored position is
 /// meaningless (zero) and [`MarkerTake::position`] returns `None`.
 #[derive(Clone, Debug, PartialEq)]
@@ -21,6 +23,9 @@ pub struct MarkerTake {
     pub labels: Vec<String>,
     /// One description per marker (often empty).
     pub descriptions: Vec<String>,
+    /// Number of frames (kept apart from `positions` because a take may have no markers:
+    /// analog-only C3D files still have frames).
+    pub frames: usize,
     /// Positions in metres, Z up, frame-major.
     pub positions: Vec<Vec3>,
     /// Whether each position was measured, frame-major like `positions`.
@@ -100,6 +105,7 @@ impl MarkerTake {
         MarkerTake {
             frame_rate,
             first_frame: 1,
+            frames,
             descriptions: vec![String::new(); labels.len()],
             labels,
             positions: vec![Vec3::ZERO; n],
@@ -123,18 +129,7 @@ impl MarkerTake {
 
     /// Number of frames.
     pub fn frame_count(&self) -> usize {
-        self.positions.len().checked_div(self.labels.len()).unwrap_or(self.empty_frame_count())
-    }
-
-    /// With no markers the frame count cannot be derived from positions; C3D files with
-    /// only analog data still have frames, which the analog samples tell.
-    fn empty_frame_count(&self) -> usize {
-        if self.frame_rate > 0.0 && self.analog.rate > 0.0 {
-            let per_frame = (self.analog.rate / self.frame_rate).round().max(1.0) as usize;
-            self.analog.sample_count / per_frame
-        } else {
-            0
-        }
+        self.frames
     }
 
     /// Duration of the take in seconds (frame count over frame rate).

@@ -1,0 +1,451 @@
+//! Reading C3D files into a [`MarkerTake`].
+
+use super::header::{BLOCK, Header, MAGIC};
+use super::params;
+use super::processor::Processor;
+use crate::{Error, Format, MarkerFile, ReadOptions, Warnings};
+use mocap_core::{Analog, AnalogChannel, Conventions, Event, LengthUnit, MarkerTake, Parameters, UpAxis, Vec3};
+use rayon::prelude::*;
+
+/// Frames decoded per parallel task: large enough to amortise scheduling, small enough
+/// to balance two to sixteen cores.
+const FRAMES_PER_TASK: usize = 2048;
+
+/// How the data section is laid out, after reconciling header and parameters.
+#[derive(Clone, Debug)]
+struct Layout {
+    points: usize,
+    frames: usize,
+    first_frame: u32,
+    /// Signed POINT:SCALE; negative means float storage.
+    scale: f32,
+    float: bool,
+    data_offset: usize,
+    channels: usize,
+    samples_per_frame: usize,
+    frame_rate: f64,
+    analog_rate: f64,
+}
+
+impl Layout {
+    fn word(&self) -> usize {
+        if self.float { 4 } else { 2 }
+    }
+    fn analog_per_frame(&self) -> usize {
+        self.channels * self.samples_per_frame
+    }
+    fn frame_bytes(&self) -> usize {
+        (self.points * 4 + self.analog_per_frame()) * self.word()
+    }
+}
+
+/// Reads a C3D file from its bytes.
+pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Error> {
+    let mut warnings = Warnings::default();
+    let header_block: &[u8; BLOCK] = bytes.get(..BLOCK).and_then(|b| b.try_into().ok()).ok_or_else(|| {
+        Error::parse(Format::C3d, None, format!("the file is {} bytes, shorter than the 512-byte C3D header", bytes.len()))
+    })?;
+    if bytes[1] != MAGIC {
+        return Err(Error::parse(
+            Format::C3d,
+            1,
+            format!("not a C3D file (byte 1 is 0x{:02x}, every C3D file has 0x50 there)", bytes[1]),
+        ));
+    }
+    let parameter_block = bytes[0] as usize;
+    if parameter_block == 0 {
+        return Err(Error::parse(Format::C3d, 0, "the header points to parameter block 0 (blocks count from 1)"));
+    }
+    let param_start = (parameter_block - 1) * BLOCK;
+    if param_start + 4 > bytes.len() {
+        return Err(Error::parse(
+            Format::C3d,
+            0,
+            format!("the header points to parameter block {parameter_block}, past the end of the file"),
+        ));
+    }
+    let code = bytes[param_start + 3];
+    let processor = Processor::from_code(code).unwrap_or_else(|| {
+        warnings.push((param_start + 3) as u64, format!("unknown processor code {code} (expected 84, 85 or 86); assuming Intel"));
+        Processor::Intel
+    });
+    let header = Header::parse(header_block, processor);
+    let parameters = params::parse(bytes, param_start, processor, &mut warnings)?;
+    let layout = resolve_layout(bytes.len(), &header, &parameters, &mut warnings)?;
+
+    let declared_units = strings(&parameters, "POINT", "UNITS").into_iter().next().filter(|u| !u.is_empty());
+    let unit = match (options.unit, declared_units.as_deref().map(LengthUnit::parse_lenient)) {
+        (Some(u), _) => u,
+        (None, Some(Some(u))) => u,
+        (None, Some(None)) => {
+            warnings.push(None, format!("POINT:UNITS `{}` is not a length unit; assuming mm", declared_units.as_deref().unwrap_or_default()));
+            LengthUnit::Millimetre
+        }
+        (None, None) => {
+            if layout.points > 0 {
+                warnings.push(None, "POINT:UNITS is absent; assuming mm (use --units to override)");
+            }
+            LengthUnit::Millimetre
+        }
+    };
+    let up = options.up.unwrap_or_else(|| declared_up(&parameters, &mut warnings));
+    let source = Conventions { unit, up };
+
+    let mut take = MarkerTake::new(layout.frame_rate, point_labels(&parameters, layout.points, &mut warnings), layout.frames);
+    take.first_frame = layout.first_frame;
+    take.descriptions = padded(concatenated_strings(&parameters, "POINT", "DESCRIPTIONS"), layout.points, String::new);
+    take.source = source;
+    let data = &bytes[layout.data_offset..];
+    decode_points(data, &layout, processor, source, &mut take);
+    take.analog = decode_analog(data, &layout, processor, &parameters, &mut warnings);
+    take.events = events(&parameters, &header);
+    take.parameters = parameters;
+    let storage = format!("{}-{}", processor.name(), if layout.float { "float" } else { "int16" });
+    Ok(MarkerFile { take, declared_units, warnings, storage: Some(storage) })
+}
+
+/// Reconciles header and parameters. Parameters win (they are what editors update);
+/// disagreements are warnings, and the data actually present bounds the frame count.
+fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings) -> Result<Layout, Error> {
+    let points = match count(ps, "POINT", "USED") {
+        Some(n) => {
+            if n != header.point_count as u32 {
+                w.push(2, format!("header says {} points, POINT:USED says {n}; using POINT:USED", header.point_count));
+            }
+            n as usize
+        }
+        None => header.point_count as usize,
+    };
+    let scale = match float(ps, "POINT", "SCALE") {
+        Some(s) if s.is_finite() => {
+            if s.signum() != header.scale.signum() && header.scale != 0.0 {
+                w.push(12, format!("header scale {} and POINT:SCALE {s} disagree on the storage; using POINT:SCALE", header.scale));
+            }
+            s
+        }
+        _ => header.scale,
+    };
+    if !scale.is_finite() {
+        return Err(Error::parse(Format::C3d, 12, format!("the point scale is {scale}")));
+    }
+    let frame_rate = match float(ps, "POINT", "RATE") {
+        Some(r) if r.is_finite() && r > 0.0 => decimal(r),
+        _ if header.frame_rate.is_finite() && header.frame_rate > 0.0 => decimal(header.frame_rate),
+        _ => {
+            w.push(20, "neither the header nor POINT:RATE gives a positive frame rate; using 0");
+            0.0
+        }
+    };
+    let data_start = match count(ps, "POINT", "DATA_START") {
+        Some(b) if b > 0 => {
+            if b != header.data_start as u32 && header.data_start > 0 {
+                w.push(16, format!("header says data starts at block {}, POINT:DATA_START says {b}; using POINT:DATA_START", header.data_start));
+            }
+            b as usize
+        }
+        Some(_) | None if header.data_start > 0 => {
+            if count(ps, "POINT", "DATA_START").is_some() {
+                w.push(16, format!("POINT:DATA_START is 0; using the header's block {}", header.data_start));
+            }
+            header.data_start as usize
+        }
+        _ => return Err(Error::parse(Format::C3d, 16, "neither the header nor POINT:DATA_START says where the data starts")),
+    };
+    let data_offset = (data_start - 1) * BLOCK;
+
+    // Frame count: TRIAL:ACTUAL_*_FIELD hold 32-bit frame numbers for long takes,
+    // POINT:FRAMES is 16-bit, the header's first/last are 16-bit too.
+    let trial = trial_range(ps);
+    let header_frames = if header.last_frame >= header.first_frame && header.last_frame > 0 {
+        Some((header.last_frame - header.first_frame) as u32 + 1)
+    } else {
+        None
+    };
+    let first_frame = trial.map_or(header.first_frame as u32, |(s, _)| s);
+    let mut frames = match (count(ps, "POINT", "FRAMES"), trial) {
+        (_, Some((s, e))) if e >= s && e - s + 1 > 65535 => e - s + 1,
+        (Some(n), _) if n > 0 => {
+            if let Some(h) = header_frames
+                && h != n
+            {
+                w.push(8, format!("header says {h} frames, POINT:FRAMES says {n}; using POINT:FRAMES"));
+            }
+            n
+        }
+        (_, Some((s, e))) if e >= s => e - s + 1,
+        _ => header_frames.unwrap_or(0),
+    } as usize;
+
+    let channels = count(ps, "ANALOG", "USED").map_or(0, |n| n as usize);
+    let analog_rate_param = float(ps, "ANALOG", "RATE").filter(|r| r.is_finite() && *r > 0.0);
+    let samples_per_frame = if channels == 0 {
+        0
+    } else if let Some(ar) = analog_rate_param.filter(|_| frame_rate > 0.0) {
+        ((ar as f64 / frame_rate).round() as usize).max(1)
+    } else if header.analog_samples_per_frame > 0 {
+        header.analog_samples_per_frame as usize
+    } else {
+        (header.analog_per_frame as usize / channels).max(1)
+    };
+    let mut layout = Layout {
+        points,
+        frames,
+        first_frame,
+        scale,
+        float: scale < 0.0,
+        data_offset,
+        channels,
+        samples_per_frame,
+        frame_rate,
+        analog_rate: analog_rate_param.map_or(frame_rate * samples_per_frame as f64, decimal),
+    };
+    if channels > 0 && layout.analog_per_frame() != header.analog_per_frame as usize {
+        // The data layout hangs on this: believe whichever the file's size supports.
+        let by_header = header.analog_per_frame as usize;
+        let fits = |apf: usize| frames * (points * 4 + apf) * layout.word() <= len.saturating_sub(data_offset);
+        if !fits(layout.analog_per_frame()) && fits(by_header) && by_header % channels == 0 {
+            w.push(4, format!("ANALOG parameters give {} analog values per frame but only the header's {by_header} fit the file; using the header", layout.analog_per_frame()));
+            layout.samples_per_frame = by_header / channels;
+            layout.analog_rate = frame_rate * layout.samples_per_frame as f64;
+        } else {
+            w.push(4, format!("header says {by_header} analog values per frame, ANALOG parameters {}; using the parameters", layout.analog_per_frame()));
+        }
+    }
+    if scale == 0.0 && layout.frame_bytes() > 0 {
+        w.push(12, "the point scale is 0; reading points as integers with scale 1");
+        layout.scale = 1.0;
+    }
+    let frame_bytes = layout.frame_bytes();
+    if frame_bytes > 0 {
+        if data_offset > len {
+            return Err(Error::parse(Format::C3d, 16, format!("the data section starts at byte {data_offset}, past the end of the file ({len} bytes)")));
+        }
+        let available = (len - data_offset) / frame_bytes;
+        if available < frames {
+            w.push(len as u64, format!("the file holds {available} whole frames of the {frames} it declares; reading {available}"));
+            frames = available;
+            layout.frames = frames;
+        }
+    }
+    Ok(layout)
+}
+
+fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, take: &mut MarkerTake) {
+    let n = layout.points;
+    if n == 0 || layout.frames == 0 {
+        return;
+    }
+    let frame_bytes = layout.frame_bytes();
+    let scale = layout.scale.abs();
+    let metres = conv.unit.metres() as f32;
+    let residual_metres = scale * metres;
+    let chunk = n * FRAMES_PER_TASK;
+    take.positions
+        .par_chunks_mut(chunk)
+        .zip(take.valid.par_chunks_mut(chunk))
+        .zip(take.residuals.par_chunks_mut(chunk))
+        .zip(take.camera_masks.par_chunks_mut(chunk))
+        .enumerate()
+        .for_each(|(task, (((pos, valid), res), cam))| {
+            let first = task * FRAMES_PER_TASK;
+            for (f, (((pos, valid), res), cam)) in pos
+                .chunks_exact_mut(n)
+                .zip(valid.chunks_exact_mut(n))
+                .zip(res.chunks_exact_mut(n))
+                .zip(cam.chunks_exact_mut(n))
+                .enumerate()
+            {
+                let frame = &data[(first + f) * frame_bytes..];
+                for i in 0..n {
+                    let (v, word) = if layout.float {
+                        let b = &frame[16 * i..16 * i + 16];
+                        let v = Vec3::new(p.f32(b), p.f32(&b[4..]), p.f32(&b[8..]));
+                        let w = p.f32(&b[12..]);
+                        // The fourth float holds the residual word as an integer value;
+                        // negative (or NaN) marks the point invalid.
+                        let word = if w >= 0.0 && v.is_finite() { Some(w.min(65535.0) as u32) } else { None };
+                        (v, word)
+                    } else {
+                        let b = &frame[8 * i..8 * i + 8];
+                        let v = Vec3::new(p.i16(b) as f32, p.i16(&b[2..]) as f32, p.i16(&b[4..]) as f32) * scale;
+                        let w = p.i16(&b[6..]);
+                        (v, (w >= 0).then_some(w as u32))
+                    };
+                    if let Some(word) = word {
+                        pos[i] = conv.up.to_z_up(v) * metres;
+                        valid[i] = true;
+                        // Low byte: residual in units of |POINT:SCALE|; high byte: cameras.
+                        res[i] = (word & 0xff) as f32 * residual_metres;
+                        cam[i] = (word >> 8) as u8;
+                    }
+                }
+            }
+        });
+}
+
+fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w: &mut Warnings) -> Analog {
+    let channels = layout.channels;
+    let spf = layout.samples_per_frame;
+    let mut analog = Analog { rate: layout.analog_rate, general_scale: 1.0, ..Analog::default() };
+    if channels == 0 {
+        return analog;
+    }
+    let general_scale = float(ps, "ANALOG", "GEN_SCALE").filter(|g| g.is_finite()).unwrap_or(1.0);
+    let unsigned = super::writer::analog_is_unsigned(ps);
+    let mut scales = concatenated_floats(ps, "ANALOG", "SCALE", false);
+    let mut offsets = concatenated_floats(ps, "ANALOG", "OFFSET", unsigned);
+    if scales.len() < channels && ps.get("ANALOG", "SCALE").is_some() {
+        w.push(None, format!("ANALOG:SCALE has {} values for {channels} channels; using 1 for the rest", scales.len()));
+    }
+    if offsets.len() < channels && ps.get("ANALOG", "OFFSET").is_some() {
+        w.push(None, format!("ANALOG:OFFSET has {} values for {channels} channels; using 0 for the rest", offsets.len()));
+    }
+    scales.resize(channels.max(scales.len()), 1.0);
+    offsets.resize(channels.max(offsets.len()), 0.0);
+    let labels = padded(concatenated_strings(ps, "ANALOG", "LABELS"), channels, || String::new());
+    let labels = labels.into_iter().enumerate().map(|(i, l)| if l.is_empty() { format!("Channel{}", i + 1) } else { l });
+    let descriptions = padded(concatenated_strings(ps, "ANALOG", "DESCRIPTIONS"), channels, String::new);
+    let units = padded(concatenated_strings(ps, "ANALOG", "UNITS"), channels, String::new);
+    analog.channels = labels
+        .zip(descriptions)
+        .zip(units)
+        .enumerate()
+        .map(|(c, ((label, description), unit))| AnalogChannel { label, description, unit, scale: scales[c], offset: offsets[c] })
+        .collect();
+    analog.general_scale = general_scale;
+    let samples = layout.frames * spf;
+    analog.sample_count = samples;
+    analog.values = vec![0.0; channels * samples];
+    let frame_bytes = layout.frame_bytes();
+    let word = layout.word();
+    let point_bytes = layout.points * 4 * word;
+    let gain: Vec<f32> = (0..channels).map(|c| scales[c] * general_scale).collect();
+    analog.values.par_chunks_mut(samples.max(1)).enumerate().for_each(|(c, out)| {
+        let (offset, gain) = (offsets[c], gain[c]);
+        for f in 0..layout.frames {
+            let block = &data[f * frame_bytes + point_bytes..];
+            for s in 0..spf {
+                let b = &block[(s * channels + c) * word..];
+                let raw = match (layout.float, unsigned) {
+                    (true, _) => p.f32(b),
+                    (false, false) => p.i16(b) as f32,
+                    (false, true) => p.u16(b) as f32,
+                };
+                out[f * spf + s] = (raw - offset) * gain;
+            }
+        }
+    });
+    analog
+}
+
+fn events(ps: &Parameters, header: &Header) -> Vec<Event> {
+    let used = count(ps, "EVENT", "USED").unwrap_or(0) as usize;
+    if used > 0 {
+        let times = ps.get("EVENT", "TIMES").map(|p| p.floats()).unwrap_or_default();
+        let labels = padded(concatenated_strings(ps, "EVENT", "LABELS"), used, String::new);
+        let contexts = padded(concatenated_strings(ps, "EVENT", "CONTEXTS"), used, String::new);
+        let descriptions = padded(concatenated_strings(ps, "EVENT", "DESCRIPTIONS"), used, String::new);
+        return (0..used)
+            .map(|i| Event {
+                label: labels[i].clone(),
+                context: contexts[i].clone(),
+                description: descriptions[i].clone(),
+                // TIMES is [2, n]: minutes, then seconds.
+                time: decimal(times.get(2 * i).copied().unwrap_or(0.0)) * 60.0
+                    + decimal(times.get(2 * i + 1).copied().unwrap_or(0.0)),
+            })
+            .collect();
+    }
+    header
+        .events
+        .iter()
+        .map(|(time, label, _)| Event { label: label.clone(), context: String::new(), description: String::new(), time: decimal(*time) })
+        .collect()
+}
+
+/// Labels for `n` points from POINT:LABELS, LABELS2, ...; unnamed points get `PointN`.
+fn point_labels(ps: &Parameters, n: usize, w: &mut Warnings) -> Vec<String> {
+    let labels = concatenated_strings(ps, "POINT", "LABELS");
+    if labels.len() < n {
+        w.push(None, format!("POINT:LABELS names {} of {n} points; naming the rest PointN", labels.len()));
+    }
+    let mut labels = padded(labels, n, String::new);
+    for (i, l) in labels.iter_mut().enumerate() {
+        if l.is_empty() {
+            *l = format!("Point{}", i + 1);
+        }
+    }
+    labels
+}
+
+/// The declared up axis, from POINT:Y_SCREEN (`+Z`, `+Y`...); Z when absent.
+fn declared_up(ps: &Parameters, w: &mut Warnings) -> UpAxis {
+    let Some(y_screen) = strings(ps, "POINT", "Y_SCREEN").into_iter().next().filter(|s| !s.is_empty()) else {
+        return UpAxis::Z;
+    };
+    if y_screen.starts_with('-') {
+        w.push(None, format!("POINT:Y_SCREEN is `{y_screen}`: a downward axis; treating it as up"));
+    }
+    y_screen.trim_start_matches(['+', '-']).parse().unwrap_or_else(|_| {
+        w.push(None, format!("POINT:Y_SCREEN `{y_screen}` is not an axis; assuming Z up"));
+        UpAxis::Z
+    })
+}
+
+/// TRIAL:ACTUAL_START_FIELD and ACTUAL_END_FIELD: each two 16-bit words, low word first.
+fn trial_range(ps: &Parameters) -> Option<(u32, u32)> {
+    let field = |name| {
+        let p = ps.get("TRIAL", name)?;
+        let v = p.floats();
+        let lo = *v.first()? as i32 as u16 as u32;
+        let hi = v.get(1).map_or(0, |&h| h as i32 as u16 as u32);
+        Some(lo | hi << 16)
+    };
+    Some((field("ACTUAL_START_FIELD")?, field("ACTUAL_END_FIELD")?))
+}
+
+fn count(ps: &Parameters, group: &str, name: &str) -> Option<u32> {
+    ps.get(group, name)?.count()
+}
+
+fn float(ps: &Parameters, group: &str, name: &str) -> Option<f32> {
+    ps.get(group, name)?.float()
+}
+
+fn strings(ps: &Parameters, group: &str, name: &str) -> Vec<String> {
+    ps.get(group, name).map(|p| p.strings()).unwrap_or_default()
+}
+
+/// `NAME`, `NAME2`, `NAME3`...: files with more than 255 entries continue a list in
+/// numbered parameters.
+fn continuation<'a>(ps: &'a Parameters, group: &str, name: &str) -> impl Iterator<Item = &'a mocap_core::Parameter> {
+    let group = group.to_string();
+    let name = name.to_string();
+    (1..).map_while(move |i| if i == 1 { ps.get(&group, &name) } else { ps.get(&group, &format!("{name}{i}")) })
+}
+
+fn concatenated_strings(ps: &Parameters, group: &str, name: &str) -> Vec<String> {
+    continuation(ps, group, name).flat_map(|p| p.strings()).collect()
+}
+
+/// Numbers of a list parameter; `unsigned` reads 16-bit integers as 0..=65535.
+fn concatenated_floats(ps: &Parameters, group: &str, name: &str, unsigned: bool) -> Vec<f32> {
+    continuation(ps, group, name)
+        .flat_map(|p| match (&p.data, unsigned) {
+            (mocap_core::ParamData::Int(v), true) => v.iter().map(|&i| i as u16 as f32).collect(),
+            _ => p.floats(),
+        })
+        .collect()
+}
+
+/// The f64 nearest the shortest decimal that reads back as `x`: files store rates as
+/// f32, and 65.053 should stay 65.053, not become 65.05300140380859.
+fn decimal(x: f32) -> f64 {
+    x.to_string().parse().unwrap_or(x as f64)
+}
+
+fn padded<T>(mut v: Vec<T>, n: usize, fill: impl FnMut() -> T) -> Vec<T> {
+    v.truncate(n);
+    v.resize_with(n, fill);
+    v
+}

@@ -1,0 +1,326 @@
+//! Writing a [`MarkerTake`] as an Intel C3D file.
+
+use super::Storage;
+use super::header::{BLOCK, Header};
+use super::params;
+use crate::{Error, Format, WriteOptions};
+use mocap_core::{Conventions, MarkerTake, ParamData, Parameters, UpAxis};
+use rayon::prelude::*;
+use std::io::Write;
+
+/// The largest integer magnitude used for int16 coordinates, leaving headroom below
+/// 32767 so rounding never overflows.
+const INT_RANGE: f64 = 32000.0;
+
+/// Writes `take` as C3D: Intel byte order, float or int16 storage per
+/// `options.c3d_storage`, in `options.unit`/`options.up` or the take's source convention.
+///
+/// The take's raw parameter groups are written back with every parameter that
+/// describes the data (counts, scale, rate, labels, analog scaling, events) set from the
+/// take, so the file is self-consistent whatever was edited.
+pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) -> Result<(), Error> {
+    let conv = Conventions { unit: options.unit.unwrap_or(take.source.unit), up: options.up.unwrap_or(take.source.up) };
+    let n = take.marker_count();
+    let frames = take.frame_count();
+    let limit = |reason: String| Error::Limit { format: Format::C3d, reason };
+    let cells = n.checked_mul(frames).ok_or_else(|| limit("marker count times frame count overflows".into()))?;
+    if [take.positions.len(), take.valid.len(), take.residuals.len(), take.camera_masks.len()].iter().any(|&l| l != cells) {
+        return Err(Error::Unsupported {
+            format: Format::C3d,
+            reason: format!("the take is inconsistent: {n} markers x {frames} frames but {} positions", take.positions.len()),
+        });
+    }
+    if n > 65535 {
+        return Err(limit(format!("{n} markers (C3D holds at most 65535)")));
+    }
+    let last_frame = take.first_frame as u64 + frames as u64 - 1;
+    if frames > 0 && last_frame > u32::MAX as u64 {
+        return Err(limit(format!("last frame number {last_frame} does not fit 32 bits")));
+    }
+    let analog = &take.analog;
+    let channels = analog.channels.len();
+    let spf = if channels == 0 {
+        0
+    } else {
+        let spf = if take.frame_rate > 0.0 { (analog.rate / take.frame_rate).round() as usize } else { 0 };
+        if spf == 0 || analog.sample_count != frames * spf || analog.values.len() != channels * analog.sample_count {
+            return Err(Error::Unsupported {
+                format: Format::C3d,
+                reason: format!(
+                    "analog data must be a whole number of samples per frame: {} Hz analog, {} Hz points, {} samples for {frames} frames",
+                    analog.rate, take.frame_rate, analog.sample_count
+                ),
+            });
+        }
+        spf
+    };
+    let analog_per_frame = channels * spf;
+    if analog_per_frame > 65535 {
+        return Err(limit(format!("{analog_per_frame} analog values per frame (at most 65535)")));
+    }
+
+    let scale = point_scale(take, conv, options.c3d_storage);
+    let float = options.c3d_storage == Storage::Float;
+    let mut ps = take.parameters.clone();
+    describe(&mut ps, take, conv, scale, frames);
+    let param_bytes = params::write(&ps)?;
+    let param_blocks = param_bytes.len() / BLOCK;
+    let data_start = 2 + param_blocks;
+    // DATA_START is only known once the section is laid out; it has a fixed size, so
+    // setting it cannot change the layout.
+    ps.set("POINT", "DATA_START", vec![], ParamData::Int(vec![data_start as u16 as i16]));
+    let param_bytes = params::write(&ps)?;
+    debug_assert_eq!(param_bytes.len() / BLOCK, param_blocks);
+
+    let header = Header {
+        parameter_block: 2,
+        point_count: n as u16,
+        analog_per_frame: analog_per_frame as u16,
+        first_frame: take.first_frame.min(65535) as u16,
+        last_frame: if frames == 0 { 0 } else { last_frame.min(65535) as u16 },
+        max_gap: 0,
+        scale,
+        data_start: data_start as u16,
+        analog_samples_per_frame: spf as u16,
+        frame_rate: take.frame_rate as f32,
+        events: Vec::new(),
+    };
+    out.write_all(&header.to_intel_bytes())?;
+    out.write_all(&param_bytes)?;
+    let data = encode_frames(take, conv, scale, float, spf, analog_is_unsigned(&ps));
+    out.write_all(&data)?;
+    // Pad the data to a whole block, as readers that read block by block expect.
+    let pad = (BLOCK - data.len() % BLOCK) % BLOCK;
+    out.write_all(&vec![0u8; pad])?;
+    out.flush()?;
+    Ok(())
+}
+
+/// The POINT:SCALE to write: negative for float storage. Int16 storage needs a scale
+/// that fits the largest coordinate; the source file's scale is kept when it does, so
+/// an int file rewritten as int is bit-exact.
+fn point_scale(take: &MarkerTake, conv: Conventions, storage: Storage) -> f32 {
+    let max = take
+        .positions
+        .par_iter()
+        .zip(take.valid.par_iter())
+        .filter(|(_, v)| **v)
+        .map(|(p, _)| conv.from_internal(*p).abs().max_element() as f64)
+        .reduce(|| 0.0, f64::max);
+    let needed = max / INT_RANGE;
+    let source = take
+        .parameters
+        .get("POINT", "SCALE")
+        .and_then(|p| p.float())
+        .map(f32::abs)
+        .filter(|s| s.is_finite() && *s > 0.0 && conv.unit == take.source.unit);
+    let magnitude = match source {
+        Some(s) if s as f64 >= needed => s,
+        _ if needed > 0.0 => needed as f32,
+        _ => 0.1,
+    };
+    match storage {
+        Storage::Float => -magnitude,
+        Storage::Int16 => magnitude,
+    }
+}
+
+/// Sets every parameter that describes the data from the take itself.
+fn describe(ps: &mut Parameters, take: &MarkerTake, conv: Conventions, scale: f32, frames: usize) {
+    let int = |v: usize| ParamData::Int(vec![v.min(65535) as u16 as i16]);
+    ps.set("POINT", "USED", vec![], int(take.marker_count()));
+    ps.set("POINT", "SCALE", vec![], ParamData::Float(vec![scale]));
+    ps.set("POINT", "RATE", vec![], ParamData::Float(vec![take.frame_rate as f32]));
+    ps.set("POINT", "DATA_START", vec![], int(2));
+    ps.set("POINT", "FRAMES", vec![], int(frames));
+    set_list(ps, "POINT", "LABELS", &take.labels);
+    set_list(ps, "POINT", "DESCRIPTIONS", &take.descriptions);
+    let (d, v) = ParamData::from_strings(&[conv.unit.symbol()]);
+    ps.set("POINT", "UNITS", d, v);
+    let (x_screen, y_screen) = match conv.up {
+        UpAxis::X => ("+Y", "+X"),
+        UpAxis::Y => ("+X", "+Y"),
+        UpAxis::Z => ("+X", "+Z"),
+    };
+    for (name, axis) in [("X_SCREEN", x_screen), ("Y_SCREEN", y_screen)] {
+        let (d, v) = ParamData::from_strings(&[axis]);
+        ps.set("POINT", name, d, v);
+    }
+    let last = take.first_frame as u64 + frames.max(1) as u64 - 1;
+    if last > 65535 {
+        let words = |f: u64| ParamData::Int(vec![(f & 0xffff) as u16 as i16, (f >> 16) as u16 as i16]);
+        ps.set("TRIAL", "ACTUAL_START_FIELD", vec![2], words(take.first_frame as u64));
+        ps.set("TRIAL", "ACTUAL_END_FIELD", vec![2], words(last));
+    } else if ps.group("TRIAL").is_some() {
+        ps.remove("TRIAL", "ACTUAL_START_FIELD");
+        ps.remove("TRIAL", "ACTUAL_END_FIELD");
+    }
+
+    let a = &take.analog;
+    let channels = a.channels.len();
+    ps.set("ANALOG", "USED", vec![], int(channels));
+    let analog_rate = if channels > 0 { a.rate } else { take.frame_rate };
+    ps.set("ANALOG", "RATE", vec![], ParamData::Float(vec![analog_rate as f32]));
+    ps.set("ANALOG", "GEN_SCALE", vec![], ParamData::Float(vec![a.general_scale]));
+    set_list(ps, "ANALOG", "LABELS", &a.channels.iter().map(|c| c.label.clone()).collect::<Vec<_>>());
+    set_list(ps, "ANALOG", "DESCRIPTIONS", &a.channels.iter().map(|c| c.description.clone()).collect::<Vec<_>>());
+    set_list(ps, "ANALOG", "UNITS", &a.channels.iter().map(|c| c.unit.clone()).collect::<Vec<_>>());
+    set_numbers(ps, "SCALE", a.channels.iter().map(|c| ParamData::Float(vec![c.scale])));
+    // Offsets are 16-bit integers by the standard, unsigned in UNSIGNED files.
+    let unsigned = analog_is_unsigned(ps);
+    set_numbers(ps, "OFFSET", a.channels.iter().map(|c| ParamData::Int(vec![offset_word(c.offset, unsigned)])));
+
+    if !take.events.is_empty() || ps.group("EVENT").is_some() {
+        let e = &take.events;
+        let count_before = ps.get("EVENT", "USED").and_then(|p| p.count());
+        ps.set("EVENT", "USED", vec![], int(e.len()));
+        let times: Vec<f32> = e
+            .iter()
+            .flat_map(|ev| {
+                let minutes = (ev.time / 60.0).floor();
+                [minutes as f32, (ev.time - minutes * 60.0) as f32]
+            })
+            .collect();
+        ps.set("EVENT", "TIMES", vec![2, e.len() as u16], ParamData::Float(times));
+        for (name, values) in [
+            ("LABELS", e.iter().map(|ev| ev.label.clone()).collect::<Vec<_>>()),
+            ("CONTEXTS", e.iter().map(|ev| ev.context.clone()).collect()),
+            ("DESCRIPTIONS", e.iter().map(|ev| ev.description.clone()).collect()),
+        ] {
+            let (d, v) = ParamData::from_strings(&values);
+            ps.set("EVENT", name, d, v);
+        }
+        // Per-event lists this writer does not rebuild are stale once the count changed.
+        if count_before != Some(e.len() as u32) {
+            for stale in ["ICON_IDS", "GENERIC_FLAGS", "SUBJECTS"] {
+                ps.remove("EVENT", stale);
+            }
+        }
+    }
+    // The rotation data section (ROTATION group) is not carried by a take.
+    if ps.group("ROTATION").is_some() {
+        ps.set("ROTATION", "USED", vec![], int(0));
+        ps.remove("ROTATION", "DATA_START");
+    }
+}
+
+/// Sets a text list, continued in `NAME2`, `NAME3`... beyond 255 entries; stale
+/// continuations from the source file are removed.
+fn set_list(ps: &mut Parameters, group: &str, name: &str, values: &[String]) {
+    remove_continuations(ps, group, name);
+    let mut chunks: Vec<&[String]> = values.chunks(255).collect();
+    if chunks.is_empty() {
+        chunks.push(&[]);
+    }
+    for (i, chunk) in chunks.iter().enumerate() {
+        let (d, v) = ParamData::from_strings(chunk);
+        ps.set(group, &continued(name, i), d, v);
+    }
+}
+
+/// Sets a per-channel numeric list (`ANALOG:SCALE`, `ANALOG:OFFSET`), continued beyond 255.
+fn set_numbers(ps: &mut Parameters, name: &str, values: impl Iterator<Item = ParamData>) {
+    remove_continuations(ps, "ANALOG", name);
+    let values: Vec<ParamData> = values.collect();
+    let mut chunks: Vec<&[ParamData]> = values.chunks(255).collect();
+    if chunks.is_empty() {
+        chunks.push(&[]);
+    }
+    for (i, chunk) in chunks.iter().enumerate() {
+        let data = match chunk.first() {
+            Some(ParamData::Int(_)) => {
+                ParamData::Int(chunk.iter().filter_map(|d| if let ParamData::Int(v) = d { v.first().copied() } else { None }).collect())
+            }
+            _ => ParamData::Float(chunk.iter().filter_map(|d| if let ParamData::Float(v) = d { v.first().copied() } else { None }).collect()),
+        };
+        ps.set("ANALOG", &continued(name, i), vec![chunk.len() as u16], data);
+    }
+}
+
+/// Whether `ANALOG:FORMAT` says the analog words (and offsets) are unsigned.
+pub(super) fn analog_is_unsigned(ps: &Parameters) -> bool {
+    ps.get("ANALOG", "FORMAT").and_then(|p| p.strings().into_iter().next()).is_some_and(|f| f.eq_ignore_ascii_case("UNSIGNED"))
+}
+
+fn offset_word(offset: f32, unsigned: bool) -> i16 {
+    if unsigned { offset.round().clamp(0.0, 65535.0) as u16 as i16 } else { offset.round().clamp(-32768.0, 32767.0) as i16 }
+}
+
+fn continued(name: &str, index: usize) -> String {
+    if index == 0 { name.to_string() } else { format!("{name}{}", index + 1) }
+}
+
+fn remove_continuations(ps: &mut Parameters, group: &str, name: &str) {
+    if let Some(g) = ps.group_mut(group) {
+        g.parameters.retain(|p| {
+            let rest = p.name.strip_prefix(name);
+            !matches!(rest, Some(r) if !r.is_empty() && r.bytes().all(|b| b.is_ascii_digit()))
+        });
+    }
+}
+
+/// Encodes the data section: per frame, the points then the analog samples.
+fn encode_frames(take: &MarkerTake, conv: Conventions, scale: f32, float: bool, spf: usize, unsigned: bool) -> Vec<u8> {
+    let n = take.marker_count();
+    let frames = take.frame_count();
+    let a = &take.analog;
+    let channels = a.channels.len();
+    let word = if float { 4 } else { 2 };
+    let frame_bytes = (n * 4 + channels * spf) * word;
+    let mut data = vec![0u8; frames * frame_bytes];
+    if frame_bytes == 0 {
+        return data;
+    }
+    let magnitude = scale.abs() as f64;
+    let metres = conv.unit.metres();
+    let gains: Vec<f32> = a.channels.iter().map(|c| nonzero(c.scale) * nonzero(a.general_scale)).collect();
+    data.par_chunks_mut(frame_bytes).enumerate().for_each(|(f, out)| {
+        for i in 0..n {
+            let k = f * n + i;
+            let cell = &mut out[i * 4 * word..(i + 1) * 4 * word];
+            if !take.valid[k] {
+                // Invalid: zero coordinates and a residual of -1.
+                if float {
+                    cell[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
+                } else {
+                    cell[6..8].copy_from_slice(&(-1i16).to_le_bytes());
+                }
+                continue;
+            }
+            let p = conv.from_internal(take.positions[k]);
+            let residual = (take.residuals[k] as f64 / metres / magnitude).round().clamp(0.0, 255.0) as u32;
+            // Cameras in the high byte, capped at 7 bits so the word stays non-negative.
+            let word_value = ((take.camera_masks[k] as u32 & 0x7f) << 8) | residual;
+            if float {
+                for (j, v) in [p.x, p.y, p.z, word_value as f32].iter().enumerate() {
+                    cell[4 * j..4 * j + 4].copy_from_slice(&v.to_le_bytes());
+                }
+            } else {
+                for (j, v) in [p.x, p.y, p.z].iter().enumerate() {
+                    let q = (*v as f64 / magnitude).round().clamp(-32767.0, 32767.0) as i16;
+                    cell[2 * j..2 * j + 2].copy_from_slice(&q.to_le_bytes());
+                }
+                cell[6..8].copy_from_slice(&(word_value as u16).to_le_bytes());
+            }
+        }
+        let analog_out = &mut out[n * 4 * word..];
+        for s in 0..spf {
+            for c in 0..channels {
+                let value = a.values[c * a.sample_count + f * spf + s];
+                let raw = value / gains[c] + a.channels[c].offset.round();
+                let at = (s * channels + c) * word;
+                if float {
+                    analog_out[at..at + 4].copy_from_slice(&raw.to_le_bytes());
+                } else {
+                    let q = if unsigned { raw.round().clamp(0.0, 65535.0) as u16 } else { raw.round().clamp(-32768.0, 32767.0) as i16 as u16 };
+                    analog_out[at..at + 2].copy_from_slice(&q.to_le_bytes());
+                }
+            }
+        }
+    });
+    data
+}
+
+fn nonzero(x: f32) -> f32 {
+    if x == 0.0 || !x.is_finite() { 1.0 } else { x }
+}
