@@ -7,6 +7,8 @@ and a writer converts back out.
 |---|---|---|---|
 | C3D (Intel, DEC, MIPS; int and float) | [`c3d`] | markers, analog, events, every parameter | Intel float or int16 |
 | TRC (OpenSim / Motion Analysis) | [`trc`] | markers | markers |
+| BVH (plain or gzip) | [`bvh`] | skeleton, motion | skeleton, motion |
+| Acclaim ASF/AMC (plain or gzip) | [`amc`] | skeleton, motion | - |
 
 Readers never panic on hostile input: every count is checked against the bytes present
 before anything is allocated from it. Recoverable oddities (a header that disagrees with
@@ -37,7 +39,7 @@ pub mod trc;
 
 pub use error::{Error, Warning, Warnings};
 
-use mocap_core::{LengthUnit, MarkerTake, UpAxis};
+use mocap_core::{Conventions, LengthUnit, MarkerTake, Motion, Skeleton, UpAxis};
 use std::fmt;
 use std::io::Write;
 use std::path::Path;
@@ -121,6 +123,70 @@ pub struct MarkerFile {
     pub declared_units: Option<String>,
     /// What the reader recovered from.
     pub warnings: Warnings,
+    /// How the file stores its numbers (`intel-float`, `dec-int16`), for formats with a choice.
+    pub storage: Option<String>,
+}
+
+/// A skeleton and its motion read from a file, with the file's convention and what was odd.
+#[derive(Clone, Debug)]
+pub struct SkeletalFile {
+    /// The joint hierarchy in rest pose, in metres, Z up.
+    pub skeleton: Skeleton,
+    /// Local joint transforms per frame, for `skeleton`.
+    pub motion: Motion,
+    /// The unit and up axis the file stored (or was read as storing) lengths in.
+    pub source: Conventions,
+    /// What the reader recovered from or guessed.
+    pub warnings: Warnings,
+}
+
+/// Reads a skeletal file, choosing the reader by extension: BVH (`.bvh`, `.bvh.gz`), or an
+/// ASF skeleton alone, which gives its rest pose as a one-frame motion. An AMC motion
+/// needs its skeleton: use [`read_amc`].
+pub fn read_skeletal(path: &Path, options: &ReadOptions) -> Result<SkeletalFile, Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    match format {
+        Format::Bvh => bvh::read_bytes(&bytes, options),
+        Format::Asf => amc::read_asf(&bytes, options),
+        Format::Amc => Err(Error::Unsupported {
+            format,
+            reason: "an AMC motion needs its ASF skeleton (use read_amc)".into(),
+        }),
+        _ => Err(Error::Unsupported { format, reason: "the file holds no skeleton".into() }),
+    }
+}
+
+/// Reads an Acclaim AMC motion (plain or gzip) with its ASF skeleton.
+pub fn read_amc(amc: &Path, asf: &Path, options: &ReadOptions) -> Result<SkeletalFile, Error> {
+    let asf_bytes = std::fs::read(asf).map_err(|e| Error::io(asf, e))?;
+    let amc_bytes = std::fs::read(amc).map_err(|e| Error::io(amc, e))?;
+    amc::read_amc(&asf_bytes, &amc_bytes, options)
+}
+
+/// Writes a skeleton and its motion, choosing the writer by extension (BVH only; a
+/// `.bvh.gz` path is gzip-compressed). Written atomically, like [`write_markers`].
+pub fn write_skeletal(
+    skeleton: &Skeleton,
+    motion: &Motion,
+    path: &Path,
+    options: &WriteOptions,
+) -> Result<(), Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    if format != Format::Bvh {
+        return Err(Error::Unsupported { format, reason: "only BVH is written for skeletons".into() });
+    }
+    let gzip = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz"));
+    write_atomically(path, |out| {
+        if gzip {
+            let mut gz = flate2::write::GzEncoder::new(out, flate2::Compression::default());
+            bvh::write(skeleton, motion, &mut gz, options)?;
+            gz.finish()?;
+            Ok(())
+        } else {
+            bvh::write(skeleton, motion, out, options)
+        }
+    })
 }
 
 /// Reads a marker file, choosing the reader by extension.

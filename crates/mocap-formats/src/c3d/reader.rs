@@ -120,6 +120,8 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
         Some(s) if s.is_finite() => {
             if s.signum() != header.scale.signum() && header.scale != 0.0 {
                 w.push(12, format!("header scale {} and POINT:SCALE {s} disagree on the storage; using POINT:SCALE", header.scale));
+            } else if (s - header.scale).abs() > 1e-6 * s.abs() && header.scale != 0.0 {
+                w.push(12, format!("header scale {} and POINT:SCALE {s} differ; using POINT:SCALE (if sizes look wrong, the header may be right)", header.scale));
             }
             s
         }
@@ -262,8 +264,14 @@ fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, 
                         let v = Vec3::new(p.f32(b), p.f32(&b[4..]), p.f32(&b[8..]));
                         let w = p.f32(&b[12..]);
                         // The fourth float holds the residual word as an integer value;
-                        // negative (or NaN) marks the point invalid.
-                        let word = if w >= 0.0 && v.is_finite() { Some(w.min(65535.0) as u32) } else { None };
+                        // negative (or NaN) marks the point invalid. Some writers leave
+                        // junk above the 16-bit range there (1.7e38): valid, but no
+                        // residual or cameras can be read from it.
+                        let word = match w {
+                            w if !(w >= 0.0) || !v.is_finite() => None,
+                            w if w > 65535.0 => Some(0),
+                            w => Some(w as u32),
+                        };
                         (v, word)
                     } else {
                         let b = &frame[8 * i..8 * i + 8];
@@ -293,7 +301,12 @@ fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w:
     let general_scale = float(ps, "ANALOG", "GEN_SCALE").filter(|g| g.is_finite()).unwrap_or(1.0);
     let unsigned = super::writer::analog_is_unsigned(ps);
     let mut scales = concatenated_floats(ps, "ANALOG", "SCALE", false);
-    let mut offsets = concatenated_floats(ps, "ANALOG", "OFFSET", unsigned);
+    // An offset of -32768 can only mean +32768 (the midpoint of unsigned 16-bit samples,
+    // which a signed parameter cannot hold): unused channels of such files sit at 32768.
+    let mut offsets: Vec<f32> = concatenated_floats(ps, "ANALOG", "OFFSET", unsigned)
+        .into_iter()
+        .map(|o| if o == -32768.0 { 32768.0 } else { o })
+        .collect();
     if scales.len() < channels && ps.get("ANALOG", "SCALE").is_some() {
         w.push(None, format!("ANALOG:SCALE has {} values for {channels} channels; using 1 for the rest", scales.len()));
     }

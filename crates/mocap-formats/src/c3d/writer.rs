@@ -243,7 +243,9 @@ pub(super) fn analog_is_unsigned(ps: &Parameters) -> bool {
 }
 
 fn offset_word(offset: f32, unsigned: bool) -> i16 {
-    if unsigned { offset.round().clamp(0.0, 65535.0) as u16 as i16 } else { offset.round().clamp(-32768.0, 32767.0) as i16 }
+    // The signed range is -32767..=32768: the reader takes -32768 as +32768.
+    let range = if unsigned { (0.0, 65535.0) } else { (-32767.0, 32768.0) };
+    offset.round().clamp(range.0, range.1) as i32 as u16 as i16
 }
 
 fn continued(name: &str, index: usize) -> String {

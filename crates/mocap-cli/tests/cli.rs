@@ -1,0 +1,142 @@
+//! The `mocap` binary end to end: `info --json` snapshots of every shared test file,
+//! conversions, and the error contract (one line naming the file, exit status 1, never
+//! a panic).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn mocap(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mocap")).args(args).output().expect("run mocap")
+}
+
+fn shared(dir: &str) -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata").join(dir);
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("SKIPPED: {} not found (the shared test data is present in CI)", p.display());
+        None
+    }
+}
+
+fn files(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    v.sort();
+    v
+}
+
+/// What `info --json` says of a file, or the error it gives: the snapshot of one file.
+fn info_snapshot(path: &Path) -> String {
+    let out = mocap(&["info", "--json", "--quiet", path.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    match out.status.code() {
+        Some(0) => String::from_utf8(out.stdout).unwrap(),
+        Some(1) => {
+            let name = path.file_name().unwrap().to_string_lossy();
+            assert_eq!(stderr.lines().count(), 1, "{name}: the error must be one line: {stderr}");
+            assert!(stderr.contains(name.as_ref()), "{name}: the error must name the file: {stderr}");
+            // The folder differs between machines; the file name and message do not.
+            format!("error: {}", stderr.trim().replace(&path.parent().unwrap().display().to_string(), "<testdata>"))
+        }
+        code => panic!("{}: exit status {code:?} (a panic?): {stderr}", path.display()),
+    }
+}
+
+fn snapshot_corpus(dir: &str, at_least: usize) {
+    let Some(root) = shared(dir) else { return };
+    let files = files(&root);
+    assert!(files.len() >= at_least, "expected at least {at_least} files in {dir}, found {}", files.len());
+    for path in files {
+        let name = path.file_name().unwrap().to_string_lossy().replace('.', "_");
+        insta::assert_snapshot!(format!("{dir}__{name}"), info_snapshot(&path));
+    }
+}
+
+#[test]
+fn info_json_of_every_c3d_file() {
+    snapshot_corpus("c3d", 40);
+}
+
+#[test]
+fn info_json_of_every_trc_file() {
+    snapshot_corpus("trc", 8);
+}
+
+#[test]
+fn info_json_has_the_documented_fields() {
+    let Some(dir) = shared("c3d") else { return };
+    let out = mocap(&["info", "--json", dir.join("cmu_85_02.c3d").to_str().unwrap()]);
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in ["format", "frame_rate", "frame_count", "first_frame", "units", "markers", "analog_channels", "events"] {
+        assert!(v.get(key).is_some(), "missing `{key}` in {v}");
+    }
+    assert_eq!(v["format"], "c3d");
+    assert_eq!(v["frame_count"], 810);
+    assert_eq!(v["markers"][0], "Male:LFWT");
+}
+
+#[test]
+fn convert_c3d_to_c3d_and_trc_and_back() {
+    let Some(dir) = shared("c3d") else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let input = dir.join("c3dorg_s01_Eb015vi.c3d");
+    let c3d = tmp.path().join("out.c3d");
+    let trc = tmp.path().join("out.trc");
+    let back = tmp.path().join("back.c3d");
+    for (from, to) in [(&input, &c3d), (&c3d, &trc), (&trc, &back)] {
+        let out = mocap(&["convert", from.to_str().unwrap(), to.to_str().unwrap()]);
+        assert!(out.status.success(), "{} -> {}: {}", from.display(), to.display(), String::from_utf8_lossy(&out.stderr));
+    }
+    let summary = |p: &Path| -> serde_json::Value {
+        serde_json::from_slice(&mocap(&["info", "--json", "-q", p.to_str().unwrap()]).stdout).unwrap()
+    };
+    let (a, b) = (summary(&input), summary(&back));
+    for key in ["frame_rate", "frame_count", "markers", "valid_ratio"] {
+        assert_eq!(a[key], b[key], "{key} changed through C3D -> TRC -> C3D");
+    }
+    // No temporary files are left beside the outputs.
+    let names: Vec<String> = std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+}
+
+#[test]
+fn convert_never_overwrites_its_input() {
+    let Some(dir) = shared("c3d") else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let copy = tmp.path().join("take.c3d");
+    std::fs::copy(dir.join("btk_MyCube.c3d"), &copy).unwrap();
+    let before = std::fs::read(&copy).unwrap();
+    let same = tmp.path().join(".").join("take.c3d");
+    let out = mocap(&["convert", copy.to_str().unwrap(), same.to_str().unwrap(), "--int16"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("refusing to overwrite"));
+    assert_eq!(std::fs::read(&copy).unwrap(), before);
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_1() {
+    let tmp = tempfile::tempdir().unwrap();
+    let junk = tmp.path().join("junk.c3d");
+    std::fs::write(&junk, vec![7u8; 1000]).unwrap();
+    let missing = tmp.path().join("missing.c3d");
+    let unknown = tmp.path().join("take.xyz");
+    std::fs::write(&unknown, b"x").unwrap();
+    for (path, expect) in [(&junk, "not a C3D file"), (&missing, "No such file"), (&unknown, "unknown file extension")] {
+        let out = mocap(&["info", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(err.lines().count(), 1, "{err}");
+        assert!(err.contains(expect) && err.contains(path.file_name().unwrap().to_str().unwrap()), "{err}");
+    }
+}
+
+#[test]
+fn units_and_up_overrides_apply() {
+    let Some(dir) = shared("c3d") else { return };
+    let file = dir.join("c3dorg_s16_basketball.c3d");
+    let out = mocap(&["info", "--json", "-q", "--units", "m", "--up", "y", file.to_str().unwrap()]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["read_as"]["unit"], "m");
+    assert_eq!(v["read_as"]["up"], "y");
+}
