@@ -24,8 +24,8 @@ for target in c3d trc; do
         chmod -R u+w "corpus/$target"
     fi
     echo "== fuzzing $target for ${seconds}s"
-    # -timeout: one input taking 10 s is a hang; -max_len: small inputs mutate faster
-    # than the multi-megabyte seeds, which are still read whole at start.
+    # -timeout: one input taking 10 s is a hang. -max_len: larger seeds are cut to their
+    # first 64 KiB (headers and C3D parameter sections), which mutate far faster whole.
     if ! cargo fuzz run "$target" "corpus/$target" -- \
         -max_total_time="$seconds" -timeout=10 -max_len=65536 -print_final_stats=1; then
         failed+=("$target")

@@ -53,6 +53,7 @@ pub fn read_asf(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, Err
         skeleton,
         motion,
         source: asf.source,
+        markers: None,
         warnings: asf.warnings,
     })
 }
@@ -72,6 +73,7 @@ pub fn read_amc(
         skeleton,
         motion,
         source: asf.source,
+        markers: None,
         warnings,
     })
 }

@@ -112,6 +112,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
         skeleton,
         motion,
         source: Conventions { unit, up },
+        markers: None,
         warnings,
     })
 }

@@ -9,6 +9,8 @@ and a writer converts back out.
 | TRC (OpenSim / Motion Analysis) | [`trc`] | markers | markers |
 | BVH (plain or gzip) | [`bvh`] | skeleton, motion | skeleton, motion |
 | Acclaim ASF/AMC (plain or gzip) | [`amc`] | skeleton, motion | - |
+| glTF 2.0 (`.gltf`, `.glb`) | [`gltf`] | skeleton, motion | skeleton, motion, marker nodes |
+| FBX (binary and ASCII 6100-7700; feature `fbx`) | [`fbx`] | skeleton, motion, marker nulls | binary 7.4 skeleton, motion, marker nulls |
 
 Readers never panic on hostile input: every count is checked against the bytes present
 before anything is allocated from it. Recoverable oddities (a header that disagrees with
@@ -35,6 +37,9 @@ pub mod amc;
 pub mod bvh;
 pub mod c3d;
 mod error;
+#[cfg(feature = "fbx")]
+pub mod fbx;
+pub mod gltf;
 pub mod trc;
 
 pub use error::{Error, Warning, Warnings};
@@ -58,6 +63,12 @@ pub enum Format {
     Asf,
     /// Acclaim AMC motion (needs its ASF skeleton).
     Amc,
+    /// glTF 2.0 JSON with embedded buffers.
+    Gltf,
+    /// glTF 2.0 binary container.
+    Glb,
+    /// Autodesk FBX.
+    Fbx,
 }
 
 impl Format {
@@ -70,6 +81,9 @@ impl Format {
             "bvh" => Some(Format::Bvh),
             "asf" => Some(Format::Asf),
             "amc" => Some(Format::Amc),
+            "gltf" => Some(Format::Gltf),
+            "glb" => Some(Format::Glb),
+            "fbx" => Some(Format::Fbx),
             // `take.bvh.gz`: the format is the extension before `.gz`.
             "gz" => Format::from_path(Path::new(path.file_stem()?)),
             _ => None,
@@ -84,9 +98,20 @@ impl Format {
             Format::Bvh => "bvh",
             Format::Asf => "asf",
             Format::Amc => "amc",
+            Format::Gltf => "gltf",
+            Format::Glb => "glb",
+            Format::Fbx => "fbx",
         }
     }
+
+    /// Whether files of this format hold labelled marker trajectories only.
+    pub fn is_marker_format(self) -> bool {
+        matches!(self, Format::C3d | Format::Trc)
+    }
 }
+
+/// The extensions [`Format::from_path`] knows, for messages.
+pub const EXTENSIONS: &str = ".c3d, .trc, .bvh, .bvh.gz, .asf, .amc, .amc.gz, .gltf, .glb, .fbx";
 
 impl fmt::Display for Format {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -136,19 +161,85 @@ pub struct SkeletalFile {
     pub motion: Motion,
     /// The unit and up axis the file stored (or was read as storing) lengths in.
     pub source: Conventions,
+    /// Marker trajectories stored beside the skeleton (FBX nulls, glTF marker nodes).
+    pub markers: Option<MarkerTake>,
     /// What the reader recovered from or guessed.
     pub warnings: Warnings,
 }
 
-/// Reads a skeletal file, choosing the reader by extension: BVH (`.bvh`, `.bvh.gz`), or an
-/// ASF skeleton alone, which gives its rest pose as a one-frame motion. An AMC motion
-/// needs its skeleton: use [`read_amc`].
+/// What a file holds, read by [`read`].
+#[derive(Clone, Debug)]
+pub enum Contents {
+    /// A marker take (C3D, TRC).
+    Markers(MarkerFile),
+    /// A skeleton with its motion, perhaps with markers beside it (BVH, ASF/AMC, glTF, FBX).
+    Skeletal(SkeletalFile),
+}
+
+/// What to write: a skeleton animation, a marker take, or both (scene formats hold both;
+/// BVH only the skeleton, C3D and TRC only the markers).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Scene<'a> {
+    /// A skeleton and its motion.
+    pub skeleton: Option<(&'a Skeleton, &'a Motion)>,
+    /// Marker trajectories, written as animated nodes by scene formats.
+    pub markers: Option<&'a MarkerTake>,
+}
+
+/// Reads any supported file, choosing the reader by extension. An AMC motion needs its
+/// skeleton: use [`read_amc`].
+pub fn read(path: &Path, options: &ReadOptions) -> Result<Contents, Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    if format.is_marker_format() {
+        read_markers(path, options).map(Contents::Markers)
+    } else {
+        read_skeletal(path, options).map(Contents::Skeletal)
+    }
+}
+
+/// Writes a scene, choosing the writer by extension, atomically (see [`write_atomically`]).
+pub fn write(scene: &Scene, path: &Path, options: &WriteOptions) -> Result<(), Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    let missing = |what: &str| Error::Unsupported { format, reason: format!("{format} files need {what}, and there is none to write") };
+    match format {
+        Format::C3d | Format::Trc => write_markers(scene.markers.ok_or_else(|| missing("markers"))?, path, options),
+        Format::Bvh => {
+            let (skeleton, motion) = scene.skeleton.ok_or_else(|| missing("a skeleton"))?;
+            write_skeletal(skeleton, motion, path, options)
+        }
+        Format::Gltf | Format::Glb => {
+            if scene.skeleton.is_none() && scene.markers.is_none() {
+                return Err(missing("a skeleton or markers"));
+            }
+            write_atomically(path, |out| gltf::write(scene, format == Format::Glb, out, options))
+        }
+        #[cfg(feature = "fbx")]
+        Format::Fbx => {
+            if scene.skeleton.is_none() && scene.markers.is_none() {
+                return Err(missing("a skeleton or markers"));
+            }
+            write_atomically(path, |out| fbx::write(scene, out, options))
+        }
+        #[cfg(not(feature = "fbx"))]
+        Format::Fbx => Err(Error::Unsupported { format, reason: "built without the `fbx` feature".into() }),
+        Format::Asf | Format::Amc => Err(Error::Unsupported { format, reason: "ASF/AMC is read, not written (write BVH)".into() }),
+    }
+}
+
+/// Reads a skeletal file, choosing the reader by extension: BVH (`.bvh`, `.bvh.gz`),
+/// glTF, FBX, or an ASF skeleton alone, which gives its rest pose as a one-frame motion.
+/// An AMC motion needs its skeleton: use [`read_amc`].
 pub fn read_skeletal(path: &Path, options: &ReadOptions) -> Result<SkeletalFile, Error> {
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     match format {
         Format::Bvh => bvh::read_bytes(&bytes, options),
         Format::Asf => amc::read_asf(&bytes, options),
+        Format::Gltf | Format::Glb => gltf::read_bytes(&bytes, options),
+        #[cfg(feature = "fbx")]
+        Format::Fbx => fbx::read_bytes(&bytes, options),
+        #[cfg(not(feature = "fbx"))]
+        Format::Fbx => Err(Error::Unsupported { format, reason: "built without the `fbx` feature".into() }),
         Format::Amc => Err(Error::Unsupported {
             format,
             reason: "an AMC motion needs its ASF skeleton (use read_amc)".into(),
@@ -196,10 +287,7 @@ pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Er
     match format {
         Format::C3d => c3d::read_bytes(&bytes, options),
         Format::Trc => trc::read_bytes(&bytes, options),
-        Format::Bvh | Format::Asf | Format::Amc => Err(Error::Unsupported {
-            format,
-            reason: "a skeletal file holds no markers".into(),
-        }),
+        _ => Err(Error::Unsupported { format, reason: "a skeletal file holds no marker take (read it with `read`)".into() }),
     }
 }
 
@@ -211,10 +299,7 @@ pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> 
     write_atomically(path, |out| match format {
         Format::C3d => c3d::write(take, out, options),
         Format::Trc => trc::write(take, out, options),
-        Format::Bvh | Format::Asf | Format::Amc => Err(Error::Unsupported {
-            format,
-            reason: "markers cannot be written as a skeletal file".into(),
-        }),
+        _ => Err(Error::Unsupported { format, reason: "not a marker format (write scenes with `write`)".into() }),
     })
 }
 
@@ -247,7 +332,7 @@ fn unknown_extension(path: &Path) -> Error {
         path,
         std::io::Error::new(
             std::io::ErrorKind::InvalidInput,
-            "unknown file extension (expected .c3d or .trc)",
+            format!("unknown file extension (expected one of {EXTENSIONS})"),
         ),
     )
 }
