@@ -28,11 +28,17 @@ struct Cli {
 enum Command {
     /// Show what is in a file: rate, frames, markers, analog channels, events, joints.
     Info(InfoArgs),
-    /// Convert between formats, chosen by extension (.c3d, .trc, .bvh, .bvh.gz, .asf, .amc).
+    /// Convert between formats, chosen by extension.
     ///
-    /// Marker files convert to marker files, skeletal files to skeletal files. The input
-    /// is never overwritten, and the output is written to a temporary file and renamed
-    /// into place only when complete.
+    /// Reads .c3d .trc .bvh .bvh.gz .asf .amc (with --skeleton) .gltf .glb .fbx; writes
+    /// .c3d .trc .bvh .gltf .glb .fbx. Markers go to marker files or, as animated nodes,
+    /// to .glb/.gltf/.fbx; skeletons to .bvh/.glb/.gltf/.fbx. The input is never
+    /// overwritten, and the output is written to a temporary file and renamed into
+    /// place only when complete.
+    #[command(after_help = "Examples:\n  mocap convert take.c3d take.trc --to-units m\n  \
+                            mocap convert 02_01.bvh.gz walk.fbx --fps 30\n  \
+                            mocap convert 11_01.amc --skeleton 11.asf walk.bvh\n  \
+                            mocap convert take.c3d markers.glb")]
     Convert(ConvertArgs),
 }
 
@@ -84,6 +90,9 @@ struct ConvertArgs {
     /// Store C3D coordinates as 16-bit integers instead of floats (half the size).
     #[arg(long)]
     int16: bool,
+    /// Resample to this frame rate (linear for positions, slerp for rotations).
+    #[arg(long, value_name = "FPS")]
+    fps: Option<f64>,
 }
 
 fn main() -> ExitCode {

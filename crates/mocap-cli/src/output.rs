@@ -1,7 +1,6 @@
 //! Rendering of command results, as JSON or for people.
 
-use crate::cmd::Loaded;
-use mocap_formats::Format;
+use mocap_formats::{Contents, Format};
 use serde::Serialize;
 use std::fmt::Write;
 
@@ -71,9 +70,9 @@ struct EventSummary {
 }
 
 impl Summary {
-    pub fn new(format: Format, loaded: &Loaded) -> Summary {
-        match loaded {
-            Loaded::Markers(m) => {
+    pub fn new(format: Format, contents: &Contents) -> Summary {
+        match contents {
+            Contents::Markers(m) => {
                 let t = &m.take;
                 Summary {
                     format: format.name(),
@@ -100,7 +99,7 @@ impl Summary {
                     parameters: None,
                 }
             }
-            Loaded::Skeletal(s) => Summary {
+            Contents::Skeletal(s) => Summary {
                 format: format.name(),
                 storage: None,
                 frame_rate: s.motion.frame_rate,
@@ -109,8 +108,8 @@ impl Summary {
                 duration_s: if s.motion.frame_rate > 0.0 { s.motion.frame_count() as f64 / s.motion.frame_rate } else { 0.0 },
                 units: None,
                 read_as: ReadAs { unit: s.source.unit.to_string(), up: s.source.up.to_string() },
-                markers: Vec::new(),
-                valid_ratio: None,
+                markers: s.markers.as_ref().map(|m| m.labels.clone()).unwrap_or_default(),
+                valid_ratio: s.markers.as_ref().map(|m| round(m.valid_ratio(), 6)),
                 analog_channels: Vec::new(),
                 analog_rate: None,
                 events: Vec::new(),

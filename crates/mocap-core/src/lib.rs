@@ -29,6 +29,7 @@ assert_eq!(mocap_core::split_subject(&take.labels[0]), (Some("Male"), "LFWT"));
 #![deny(missing_docs)]
 
 pub mod params;
+pub mod resample;
 pub mod skeleton;
 pub mod take;
 pub mod units;

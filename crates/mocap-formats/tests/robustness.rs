@@ -4,6 +4,10 @@
 //! lengths and with deterministic pseudo-random byte edits; each read must return (a
 //! take or an error), never panic, and any take it returns must be consistent. Then
 //! proptests check that random takes survive a write and a read.
+//!
+//! `MOCAP_ROBUSTNESS_SCALE=N` reads N times as many variants of each file (the first
+//! ones are the same), for longer soaks in a release build:
+//! `MOCAP_ROBUSTNESS_SCALE=30 cargo test --release --workspace --test robustness`.
 
 use mocap_core::{Conventions, LengthUnit, MarkerTake, UpAxis, Vec3};
 use mocap_formats::{Error, MarkerFile, ReadOptions, WriteOptions, c3d, trc};
@@ -24,6 +28,14 @@ const BYTES_PER_FILE: usize = 96 << 20;
 const MIN_VARIANTS: usize = 8;
 /// Edits to headers and parameter sections find more than edits to sample data.
 const HEAD: usize = 4096;
+
+fn scale() -> usize {
+    std::env::var("MOCAP_ROBUSTNESS_SCALE")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or(1)
+}
 
 fn testdata() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata");
@@ -200,8 +212,8 @@ fn check_file(path: &Path, reader: Reader) -> Vec<String> {
         return failures;
     }
     let fraction = (BYTES_PER_FILE as f64 / (len * (TRUNCATIONS + MUTATIONS)) as f64).min(1.0);
-    let truncations = ((TRUNCATIONS as f64 * fraction) as usize).max(MIN_VARIANTS);
-    let mutations = ((MUTATIONS as f64 * fraction) as usize).max(MIN_VARIANTS);
+    let truncations = ((TRUNCATIONS as f64 * fraction) as usize).max(MIN_VARIANTS) * scale();
+    let mutations = ((MUTATIONS as f64 * fraction) as usize).max(MIN_VARIANTS) * scale();
     for i in 0..truncations {
         let cut = len * i / truncations;
         report(

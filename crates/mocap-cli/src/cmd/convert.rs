@@ -1,39 +1,50 @@
 //! `mocap convert`: between formats, chosen by extension.
 
-use super::{Loaded, load, print_warnings, with_path};
+use super::{load, print_warnings, warnings, with_path};
 use crate::ConvertArgs;
 use anyhow::{Context, bail};
-use mocap_formats::{Format, ReadOptions, WriteOptions, c3d::Storage};
+use mocap_formats::{Contents, Format, ReadOptions, Scene, WriteOptions, c3d::Storage};
 
 pub fn run(args: &ConvertArgs, quiet: bool) -> anyhow::Result<()> {
     refuse_to_overwrite_input(args)?;
     let out_format = Format::from_path(&args.output).with_context(|| {
-        format!("{}: unknown output extension (expected .c3d, .trc or .bvh)", args.output.display())
+        format!("{}: unknown output extension (expected one of {})", args.output.display(), mocap_formats::EXTENSIONS)
     })?;
+    if let Some(fps) = args.fps
+        && !(fps.is_finite() && fps > 0.0)
+    {
+        bail!("--fps must be a positive number of frames per second, not {fps}");
+    }
     let read = ReadOptions { unit: args.input_conventions.units, up: args.input_conventions.up };
     let write = WriteOptions {
         unit: args.to_units,
         up: args.to_up,
         c3d_storage: if args.int16 { Storage::Int16 } else { Storage::Float },
     };
-    let (in_format, loaded) = load(&args.input, args.skeleton.as_deref(), &read)?;
-    match loaded {
-        Loaded::Markers(file) => {
-            print_warnings(&args.input, &file.warnings, quiet);
-            if !matches!(out_format, Format::C3d | Format::Trc) {
-                bail!("{}: cannot write the markers of a {in_format} file as {out_format}: use .c3d or .trc", args.output.display());
-            }
-            mocap_formats::write_markers(&file.take, &args.output, &write).map_err(|e| with_path(e, &args.output))
+    let (in_format, contents) = load(&args.input, args.skeleton.as_deref(), &read)?;
+    print_warnings(&args.input, warnings(&contents), quiet);
+    let resample_take = |t: &mocap_core::MarkerTake| match args.fps {
+        Some(fps) if t.frame_rate > 0.0 && fps != t.frame_rate => t.resampled(fps),
+        _ => t.clone(),
+    };
+    let (skeleton, motion, markers) = match &contents {
+        Contents::Markers(m) => (None, None, Some(resample_take(&m.take))),
+        Contents::Skeletal(s) => {
+            let motion = match args.fps {
+                Some(fps) if s.motion.frame_rate > 0.0 && fps != s.motion.frame_rate => s.motion.resampled(fps),
+                _ => s.motion.clone(),
+            };
+            (Some(&s.skeleton), Some(motion), s.markers.as_ref().map(resample_take))
         }
-        Loaded::Skeletal(file) => {
-            print_warnings(&args.input, &file.warnings, quiet);
-            if out_format != Format::Bvh {
-                bail!("{}: cannot write a {in_format} skeleton as {out_format}: use .bvh", args.output.display());
-            }
-            mocap_formats::write_skeletal(&file.skeleton, &file.motion, &args.output, &write)
-                .map_err(|e| with_path(e, &args.output))
-        }
+    };
+    let scene = Scene { skeleton: skeleton.zip(motion.as_ref()), markers: markers.as_ref() };
+    if out_format.is_marker_format() && scene.markers.is_none() {
+        bail!("{}: a {in_format} skeleton has no markers to write as {out_format}: write .bvh, .glb, .gltf or .fbx", args.output.display());
     }
+    if out_format == Format::Bvh && scene.skeleton.is_none() {
+        bail!("{}: a {in_format} file has no skeleton to write as BVH: write .c3d, .trc, .glb, .gltf or .fbx", args.output.display());
+    }
+    mocap_formats::write(&scene, &args.output, &write).map_err(|e| with_path(e, &args.output))
 }
 
 /// Never overwrite what we read: compare canonical paths (the output may not exist yet).

@@ -1,20 +1,16 @@
 //! `mocap info`: what is in a file.
 
-use super::{Loaded, load, print_warnings};
+use super::{load, print_warnings, warnings};
 use crate::{InfoArgs, output};
-use mocap_formats::ReadOptions;
+use mocap_formats::{Contents, ReadOptions};
 
 pub fn run(args: &InfoArgs, quiet: bool) -> anyhow::Result<()> {
     let options = ReadOptions { unit: args.input.units, up: args.input.up };
-    let (format, loaded) = load(&args.file, args.skeleton.as_deref(), &options)?;
-    let warnings = match &loaded {
-        Loaded::Markers(m) => &m.warnings,
-        Loaded::Skeletal(s) => &s.warnings,
-    };
-    print_warnings(&args.file, warnings, quiet);
-    let mut summary = output::Summary::new(format, &loaded);
+    let (format, contents) = load(&args.file, args.skeleton.as_deref(), &options)?;
+    print_warnings(&args.file, warnings(&contents), quiet);
+    let mut summary = output::Summary::new(format, &contents);
     if args.parameters
-        && let Loaded::Markers(m) = &loaded
+        && let Contents::Markers(m) = &contents
     {
         summary.parameters = Some(output::parameter_listing(&m.take.parameters));
     }
