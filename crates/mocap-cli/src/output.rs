@@ -48,7 +48,9 @@ pub fn parameter_listing(ps: &mocap_core::Parameters) -> Vec<(String, serde_json
                     ParamData::Byte(v) => json!(v),
                     ParamData::Int(v) => json!(v),
                     // Shortest decimals: 65.053, not 65.05300140380859.
-                    ParamData::Float(v) => json!(v.iter().map(|x| x.to_string().parse::<f64>().unwrap_or(0.0)).collect::<Vec<_>>()),
+                    ParamData::Float(v) => {
+                        json!(v.iter().map(|x| x.to_string().parse::<f64>().unwrap_or(0.0)).collect::<Vec<_>>())
+                    }
                 };
                 (format!("{}:{}", g.name, p.name), values)
             })
@@ -90,7 +92,11 @@ impl Summary {
                     events: t
                         .events
                         .iter()
-                        .map(|e| EventSummary { label: e.label.clone(), context: e.context.clone(), time: round(e.time, 6) })
+                        .map(|e| EventSummary {
+                            label: e.label.clone(),
+                            context: e.context.clone(),
+                            time: round(e.time, 6),
+                        })
                         .collect(),
                     joints: None,
                     parameter_groups: (!t.parameters.groups.is_empty())
@@ -105,7 +111,11 @@ impl Summary {
                 frame_rate: s.motion.frame_rate,
                 frame_count: s.motion.frame_count(),
                 first_frame: 1,
-                duration_s: if s.motion.frame_rate > 0.0 { s.motion.frame_count() as f64 / s.motion.frame_rate } else { 0.0 },
+                duration_s: if s.motion.frame_rate > 0.0 {
+                    s.motion.frame_count() as f64 / s.motion.frame_rate
+                } else {
+                    0.0
+                },
                 units: None,
                 read_as: ReadAs { unit: s.source.unit.to_string(), up: s.source.up.to_string() },
                 markers: s.markers.as_ref().map(|m| m.labels.clone()).unwrap_or_default(),
@@ -124,8 +134,17 @@ impl Summary {
     /// A short summary for people.
     pub fn human(&self) -> String {
         let mut s = String::new();
-        let _ = writeln!(s, "format       {}{}", self.format, self.storage.as_ref().map(|x| format!(" ({x})")).unwrap_or_default());
-        let _ = writeln!(s, "frames       {} at {} Hz, first {} ({:.3} s)", self.frame_count, self.frame_rate, self.first_frame, self.duration_s);
+        let _ = writeln!(
+            s,
+            "format       {}{}",
+            self.format,
+            self.storage.as_ref().map(|x| format!(" ({x})")).unwrap_or_default()
+        );
+        let _ = writeln!(
+            s,
+            "frames       {} at {} Hz, first {} ({:.3} s)",
+            self.frame_count, self.frame_rate, self.first_frame, self.duration_s
+        );
         let _ = writeln!(
             s,
             "units        {} (read as {}, {} up)",
@@ -143,10 +162,20 @@ impl Summary {
             );
         }
         if !self.analog_channels.is_empty() {
-            let _ = writeln!(s, "analog       {} at {} Hz: {}", self.analog_channels.len(), self.analog_rate.unwrap_or(0.0), list(&self.analog_channels));
+            let _ = writeln!(
+                s,
+                "analog       {} at {} Hz: {}",
+                self.analog_channels.len(),
+                self.analog_rate.unwrap_or(0.0),
+                list(&self.analog_channels)
+            );
         }
         if !self.events.is_empty() {
-            let events: Vec<String> = self.events.iter().map(|e| format!("{} {} @ {:.3}s", e.context, e.label, e.time).trim().to_string()).collect();
+            let events: Vec<String> = self
+                .events
+                .iter()
+                .map(|e| format!("{} {} @ {:.3}s", e.context, e.label, e.time).trim().to_string())
+                .collect();
             let _ = writeln!(s, "events       {}: {}", self.events.len(), list(&events));
         }
         if let Some(joints) = &self.joints {

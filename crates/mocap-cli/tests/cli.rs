@@ -86,7 +86,13 @@ fn convert_c3d_to_c3d_and_trc_and_back() {
     let back = tmp.path().join("back.c3d");
     for (from, to) in [(&input, &c3d), (&c3d, &trc), (&trc, &back)] {
         let out = mocap(&["convert", from.to_str().unwrap(), to.to_str().unwrap()]);
-        assert!(out.status.success(), "{} -> {}: {}", from.display(), to.display(), String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{} -> {}: {}",
+            from.display(),
+            to.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
     }
     let summary = |p: &Path| -> serde_json::Value {
         serde_json::from_slice(&mocap(&["info", "--json", "-q", p.to_str().unwrap()]).stdout).unwrap()
@@ -96,7 +102,8 @@ fn convert_c3d_to_c3d_and_trc_and_back() {
         assert_eq!(a[key], b[key], "{key} changed through C3D -> TRC -> C3D");
     }
     // No temporary files are left beside the outputs.
-    let names: Vec<String> = std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
+    let names: Vec<String> =
+        std::fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into()).collect();
     assert_eq!(names.len(), 3, "{names:?}");
 }
 
@@ -122,7 +129,8 @@ fn bad_input_is_one_line_and_exit_1() {
     let missing = tmp.path().join("missing.c3d");
     let unknown = tmp.path().join("take.xyz");
     std::fs::write(&unknown, b"x").unwrap();
-    for (path, expect) in [(&junk, "not a C3D file"), (&missing, "No such file"), (&unknown, "unknown file extension")] {
+    for (path, expect) in [(&junk, "not a C3D file"), (&missing, "No such file"), (&unknown, "unknown file extension")]
+    {
         let out = mocap(&["info", path.to_str().unwrap()]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1), "{err}");

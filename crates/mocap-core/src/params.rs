@@ -75,11 +75,7 @@ impl Parameters {
     pub fn set(&mut self, group: &str, name: &str, dimensions: Vec<u16>, data: ParamData) {
         if self.group(group).is_none() {
             let id = (1..=127u8).find(|id| self.groups.iter().all(|g| g.id != *id)).unwrap_or(127);
-            self.groups.push(ParameterGroup {
-                id,
-                name: group.to_ascii_uppercase(),
-                ..ParameterGroup::default()
-            });
+            self.groups.push(ParameterGroup { id, name: group.to_ascii_uppercase(), ..ParameterGroup::default() });
         }
         let g = self.group_mut(group).expect("group was just ensured");
         match g.parameters.iter_mut().find(|p| p.name.eq_ignore_ascii_case(name)) {
@@ -145,9 +141,7 @@ impl Parameter {
     pub fn count(&self) -> Option<u32> {
         match &self.data {
             ParamData::Int(v) => v.first().map(|&i| i as u16 as u32),
-            ParamData::Float(v) => {
-                v.first().filter(|f| f.is_finite() && **f >= 0.0).map(|&f| f.round() as u32)
-            }
+            ParamData::Float(v) => v.first().filter(|f| f.is_finite() && **f >= 0.0).map(|&f| f.round() as u32),
             ParamData::Byte(v) => v.first().map(|&b| b as u32),
             ParamData::Char(_) => None,
         }

@@ -83,7 +83,12 @@ impl Motion {
         let n = self.joint_count;
         let old_frames = self.frame_count();
         let frames = frame_count(old_frames, self.frame_rate, rate);
-        let mut out = Motion { frame_rate: rate, joint_count: n, rotations: Vec::with_capacity(frames * n), translations: Vec::with_capacity(frames * n) };
+        let mut out = Motion {
+            frame_rate: rate,
+            joint_count: n,
+            rotations: Vec::with_capacity(frames * n),
+            translations: Vec::with_capacity(frames * n),
+        };
         for f in 0..frames {
             let (i, a) = source(f, self.frame_rate, rate, old_frames);
             let j = (i + 1).min(old_frames - 1);
@@ -120,7 +125,8 @@ mod tests {
 
     #[test]
     fn motions_slerp() {
-        let skeleton = Skeleton { joints: vec![Joint { name: "root".into(), parent: None, offset: Vec3::ZERO, end_site: None }] };
+        let skeleton =
+            Skeleton { joints: vec![Joint { name: "root".into(), parent: None, offset: Vec3::ZERO, end_site: None }] };
         let mut m = Motion::rest(&skeleton, 30.0, 2);
         m.rotations[1] = Quat::from_rotation_z(1.0);
         m.translations[1] = Vec3::X;

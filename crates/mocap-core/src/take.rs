@@ -114,10 +114,7 @@ impl MarkerTake {
             camera_masks: vec![0; n],
             analog: Analog::default(),
             events: Vec::new(),
-            source: Conventions {
-                unit: crate::units::LengthUnit::Millimetre,
-                up: crate::units::UpAxis::Z,
-            },
+            source: Conventions { unit: crate::units::LengthUnit::Millimetre, up: crate::units::UpAxis::Z },
             parameters: Parameters::default(),
         }
     }

@@ -45,12 +45,8 @@ impl LengthUnit {
     /// Returns `None` for anything else, so callers can warn and pick a default.
     pub fn parse_lenient(text: &str) -> Option<LengthUnit> {
         match text.trim().to_ascii_lowercase().as_str() {
-            "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => {
-                Some(LengthUnit::Millimetre)
-            }
-            "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => {
-                Some(LengthUnit::Centimetre)
-            }
+            "mm" | "millimeter" | "millimeters" | "millimetre" | "millimetres" => Some(LengthUnit::Millimetre),
+            "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Some(LengthUnit::Centimetre),
             "m" | "meter" | "meters" | "metre" | "metres" => Some(LengthUnit::Metre),
             "in" | "inch" | "inches" => Some(LengthUnit::Inch),
             _ => None,
@@ -106,11 +102,7 @@ impl UpAxis {
 
     /// The rotation taking file coordinates to Z-up coordinates, for orientations.
     pub fn rotation_to_z_up(self) -> glam::Quat {
-        let m = glam::Mat3::from_cols(
-            self.to_z_up(Vec3::X),
-            self.to_z_up(Vec3::Y),
-            self.to_z_up(Vec3::Z),
-        );
+        let m = glam::Mat3::from_cols(self.to_z_up(Vec3::X), self.to_z_up(Vec3::Y), self.to_z_up(Vec3::Z));
         glam::Quat::from_mat3(&m)
     }
 }

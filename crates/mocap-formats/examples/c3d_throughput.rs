@@ -28,14 +28,21 @@ fn main() {
             let bytes = std::fs::read(&args[1]).expect("read file");
             let mb = bytes.len() as f64 / 1e6;
             let mut take = None;
-            let read = best(repeat, || take = Some(c3d::read_bytes(&bytes, &ReadOptions::default()).expect("parse").take));
+            let read =
+                best(repeat, || take = Some(c3d::read_bytes(&bytes, &ReadOptions::default()).expect("parse").take));
             let take = take.unwrap();
             let mut out = Vec::with_capacity(bytes.len());
             let write = best(repeat, || {
                 out.clear();
                 c3d::write(&take, &mut out, &WriteOptions::default()).expect("encode");
             });
-            println!("read  {:.4} s, {:.0} MB/s ({} bytes, {} threads)", read, mb / read, bytes.len(), rayon::current_num_threads());
+            println!(
+                "read  {:.4} s, {:.0} MB/s ({} bytes, {} threads)",
+                read,
+                mb / read,
+                bytes.len(),
+                rayon::current_num_threads()
+            );
             println!("write {:.4} s, {:.0} MB/s ({} bytes)", write, out.len() as f64 / 1e6 / write, out.len());
         }
         _ => {
@@ -64,7 +71,11 @@ fn synthetic(markers: usize, frames: usize) -> MarkerTake {
         for m in 0..markers {
             if (f / 50 + m) % 37 != 0 {
                 let phase = m as f32 * 0.1;
-                take.set_position(f, m, Vec3::new((t + phase).sin(), (t * 0.7 + phase).cos(), 1.0 + 0.3 * (t * 2.0 + phase).sin()));
+                take.set_position(
+                    f,
+                    m,
+                    Vec3::new((t + phase).sin(), (t * 0.7 + phase).cos(), 1.0 + 0.3 * (t * 2.0 + phase).sin()),
+                );
             }
         }
     }
@@ -72,7 +83,14 @@ fn synthetic(markers: usize, frames: usize) -> MarkerTake {
     let samples = frames * 4;
     take.analog = Analog {
         rate: 480.0,
-        channels: (0..channels).map(|c| AnalogChannel { label: format!("EMG{c}"), unit: "V".into(), scale: 1.0, ..AnalogChannel::default() }).collect(),
+        channels: (0..channels)
+            .map(|c| AnalogChannel {
+                label: format!("EMG{c}"),
+                unit: "V".into(),
+                scale: 1.0,
+                ..AnalogChannel::default()
+            })
+            .collect(),
         sample_count: samples,
         values: (0..channels * samples).map(|i| ((i * 2_654_435_761) % 1000) as f32 * 1e-3).collect(),
         general_scale: 1.0,

@@ -49,33 +49,17 @@ pub fn read_asf(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, Err
     let asf = parse_asf(&gunzip(bytes, Format::Asf)?, options)?;
     let skeleton = asf.skeleton();
     let motion = Motion::rest(&skeleton, ASSUMED_RATE, 1);
-    Ok(SkeletalFile {
-        skeleton,
-        motion,
-        source: asf.source,
-        markers: None,
-        warnings: asf.warnings,
-    })
+    Ok(SkeletalFile { skeleton, motion, source: asf.source, markers: None, warnings: asf.warnings })
 }
 
 /// Reads an AMC motion with the ASF skeleton it was captured on.
-pub fn read_amc(
-    asf_bytes: &[u8],
-    amc_bytes: &[u8],
-    options: &ReadOptions,
-) -> Result<SkeletalFile, Error> {
+pub fn read_amc(asf_bytes: &[u8], amc_bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, Error> {
     let asf = parse_asf(&gunzip(asf_bytes, Format::Asf)?, options)?;
     let amc = gunzip(amc_bytes, Format::Amc)?;
     let skeleton = asf.skeleton();
     let mut warnings = asf.warnings.clone();
     let motion = parse_amc(&amc, &asf, &skeleton, &mut warnings)?;
-    Ok(SkeletalFile {
-        skeleton,
-        motion,
-        source: asf.source,
-        markers: None,
-        warnings,
-    })
+    Ok(SkeletalFile { skeleton, motion, source: asf.source, markers: None, warnings })
 }
 
 /// A degree of freedom: a translation or rotation about axis 0 (X), 1 (Y) or 2 (Z), or a
@@ -131,11 +115,7 @@ struct Asf {
 }
 
 fn error(format: Format, b: &[u8], offset: usize, reason: impl std::fmt::Display) -> Error {
-    Error::parse(
-        format,
-        offset as u64,
-        format!("line {}: {reason}", line_at(b, offset)),
-    )
+    Error::parse(format, offset as u64, format!("line {}: {reason}", line_at(b, offset)))
 }
 
 /// Non-blank, non-comment lines, trimmed, with the offset of their first byte.
@@ -152,19 +132,14 @@ fn lines(b: &[u8]) -> impl Iterator<Item = (usize, &[u8])> {
 }
 
 fn tokens(line: &[u8]) -> impl Iterator<Item = &[u8]> {
-    line.split(|c| c.is_ascii_whitespace())
-        .filter(|t| !t.is_empty())
+    line.split(|c| c.is_ascii_whitespace()).filter(|t| !t.is_empty())
 }
 
 /// A rotation from Euler angles `[x, y, z]` applied about fixed axes in `order` (indices
 /// of X, Y, Z, first applied first).
 fn euler(angles: [f64; 3], order: &[usize], radians: bool) -> Rot {
     order.iter().fold(Rot::IDENTITY, |r, &a| {
-        let v = if radians {
-            angles[a]
-        } else {
-            angles[a].to_radians()
-        };
+        let v = if radians { angles[a] } else { angles[a].to_radians() };
         Rot::about(a, v).mul(r)
     })
 }
@@ -200,14 +175,7 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
     let mut warnings = Warnings::default();
     let (mut length_unit, mut radians) = (1.0f64, false);
     // Acclaim's default when `:root` gives no `order`.
-    let mut root_order = vec![
-        Dof::T(0),
-        Dof::T(1),
-        Dof::T(2),
-        Dof::R(0),
-        Dof::R(1),
-        Dof::R(2),
-    ];
+    let mut root_order = vec![Dof::T(0), Dof::T(1), Dof::T(2), Dof::R(0), Dof::R(1), Dof::R(2)];
     let mut root_axis_order = vec![0, 1, 2];
     let (mut root_position, mut root_orientation) = ([0.0; 3], [0.0; 3]);
     let mut raw: Vec<RawBone> = Vec::new();
@@ -219,18 +187,11 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
 
     let floats = |at: usize, toks: &[&[u8]], n: usize| -> Result<Vec<f64>, Error> {
         if toks.len() <= n {
-            return Err(error(
-                F,
-                b,
-                at,
-                format!("expected {n} numbers after `{}`", text(toks[0])),
-            ));
+            return Err(error(F, b, at, format!("expected {n} numbers after `{}`", text(toks[0]))));
         }
         toks[1..=n]
             .iter()
-            .map(|t| {
-                number(t).ok_or_else(|| error(F, b, at, format!("`{}` is not a number", text(t))))
-            })
+            .map(|t| number(t).ok_or_else(|| error(F, b, at, format!("`{}` is not a number", text(t)))))
             .collect()
     };
     let vec3 = |v: Vec<f64>| [v[0], v[1], v[2]];
@@ -250,12 +211,7 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
                 b"length" => {
                     length_unit = floats(at, &toks, 1)?[0];
                     if length_unit <= 0.0 {
-                        return Err(error(
-                            F,
-                            b,
-                            at,
-                            format!("`length {length_unit}` is not a positive scale"),
-                        ));
+                        return Err(error(F, b, at, format!("`length {length_unit}` is not a positive scale")));
                     }
                 }
                 b"angle" => match toks.get(1).map(|t| t.to_ascii_lowercase()) {
@@ -271,12 +227,7 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
                         .iter()
                         .map(|t| match dof(t) {
                             Some(d @ (Dof::T(_) | Dof::R(_))) => Ok(d),
-                            _ => Err(error(
-                                F,
-                                b,
-                                at,
-                                format!("unknown root channel `{}`", text(t)),
-                            )),
+                            _ => Err(error(F, b, at, format!("unknown root channel `{}`", text(t)))),
                         })
                         .collect::<Result<_, _>>()?;
                 }
@@ -295,16 +246,10 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
                     if open.is_some() {
                         return Err(error(F, b, at, "`begin` inside a bone (missing `end`)"));
                     }
-                    open = Some(RawBone {
-                        at,
-                        order: vec![0, 1, 2],
-                        ..RawBone::default()
-                    });
+                    open = Some(RawBone { at, order: vec![0, 1, 2], ..RawBone::default() });
                 }
                 b"end" => {
-                    let bone = open
-                        .take()
-                        .ok_or_else(|| error(F, b, at, "`end` without `begin`"))?;
+                    let bone = open.take().ok_or_else(|| error(F, b, at, "`end` without `begin`"))?;
                     if bone.name.is_none() {
                         return Err(error(F, b, bone.at, "a bone without a name"));
                     }
@@ -312,12 +257,7 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
                 }
                 _ => {
                     let Some(bone) = open.as_mut() else {
-                        return Err(error(
-                            F,
-                            b,
-                            at,
-                            format!("`{}` outside a bone's begin/end", text(toks[0])),
-                        ));
+                        return Err(error(F, b, at, format!("`{}` outside a bone's begin/end", text(toks[0]))));
                     };
                     match key.as_slice() {
                         b"name" => bone.name = toks.get(1).map(|t| text(t)),
@@ -326,19 +266,14 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
                         b"axis" => {
                             bone.axis = vec3(floats(at, &toks, 3)?);
                             if let Some(t) = toks.get(4) {
-                                bone.order = axis_order(t).ok_or_else(|| {
-                                    error(F, b, at, format!("bad axis order `{}`", text(t)))
-                                })?;
+                                bone.order = axis_order(t)
+                                    .ok_or_else(|| error(F, b, at, format!("bad axis order `{}`", text(t))))?;
                             }
                         }
                         b"dof" => {
                             bone.dofs = toks[1..]
                                 .iter()
-                                .map(|t| {
-                                    dof(t).ok_or_else(|| {
-                                        error(F, b, at, format!("unknown dof `{}`", text(t)))
-                                    })
-                                })
+                                .map(|t| dof(t).ok_or_else(|| error(F, b, at, format!("unknown dof `{}`", text(t)))))
                                 .collect::<Result<_, _>>()?;
                         }
                         // id, limits and their continuation lines, bodymass, cofmass...
@@ -354,28 +289,15 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
         }
     }
     if open.is_some() {
-        return Err(error(
-            F,
-            b,
-            b.len(),
-            "the file ends inside a bone (missing `end`)",
-        ));
+        return Err(error(F, b, b.len(), "the file ends inside a bone (missing `end`)"));
     }
     if !seen_hierarchy {
-        return Err(error(
-            F,
-            b,
-            b.len(),
-            "no `:hierarchy` section (not an ASF file, or truncated)",
-        ));
+        return Err(error(F, b, b.len(), "no `:hierarchy` section (not an ASF file, or truncated)"));
     }
 
     // Parents from the hierarchy, then bones ordered depth first from the root.
-    let index: HashMap<&str, usize> = raw
-        .iter()
-        .enumerate()
-        .map(|(i, r)| (r.name.as_deref().unwrap_or_default(), i))
-        .collect();
+    let index: HashMap<&str, usize> =
+        raw.iter().enumerate().map(|(i, r)| (r.name.as_deref().unwrap_or_default(), i)).collect();
     if index.len() != raw.len() {
         return Err(error(F, b, 0, "two bones have the same name"));
     }
@@ -384,14 +306,10 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
         if name.eq_ignore_ascii_case("root") {
             return Ok(None);
         }
-        index.get(name.as_str()).map(|&i| Some(i)).ok_or_else(|| {
-            error(
-                F,
-                b,
-                at,
-                format!("the hierarchy names `{name}`, which is not a bone"),
-            )
-        })
+        index
+            .get(name.as_str())
+            .map(|&i| Some(i))
+            .ok_or_else(|| error(F, b, at, format!("the hierarchy names `{name}`, which is not a bone")))
     };
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); raw.len() + 1]; // [0] is the root's
     let mut has_parent = vec![false; raw.len()];
@@ -402,12 +320,7 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
                 return Err(error(F, b, *at, "the root cannot be a child"));
             };
             if std::mem::replace(&mut has_parent[k], true) {
-                return Err(error(
-                    F,
-                    b,
-                    *at,
-                    format!("bone `{}` has two parents", text(kid)),
-                ));
+                return Err(error(F, b, *at, format!("bone `{}` has two parents", text(kid))));
             }
             children[p].push(k);
         }
@@ -436,17 +349,11 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
     for (k, r) in raw.iter().enumerate() {
         if joint_of[k] == usize::MAX {
             let name = r.name.as_deref().unwrap_or_default();
-            warnings.push(
-                r.at as u64,
-                format!("bone `{name}` is not reached from the root; ignored"),
-            );
+            warnings.push(r.at as u64, format!("bone `{name}` is not reached from the root; ignored"));
         }
     }
     if bones.iter().any(|bone| bone.dofs.contains(&Dof::L)) {
-        warnings.push(
-            None,
-            "length (`l`) dofs are not supported; their values are ignored",
-        );
+        warnings.push(None, "length (`l`) dofs are not supported; their values are ignored");
     }
     let unit = options.unit.unwrap_or(LengthUnit::Inch);
     Ok(Asf {
@@ -465,20 +372,12 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
 impl Asf {
     fn vec(&self, v: [f64; 3]) -> Vec3 {
         let s = self.scale;
-        self.up.to_z_up(Vec3::new(
-            (v[0] * s) as f32,
-            (v[1] * s) as f32,
-            (v[2] * s) as f32,
-        ))
+        self.up.to_z_up(Vec3::new((v[0] * s) as f32, (v[1] * s) as f32, (v[2] * s) as f32))
     }
 
     fn skeleton(&self) -> Skeleton {
-        let mut joints = vec![Joint {
-            name: "root".into(),
-            parent: None,
-            offset: self.vec(self.root_position),
-            end_site: None,
-        }];
+        let mut joints =
+            vec![Joint { name: "root".into(), parent: None, offset: self.vec(self.root_position), end_site: None }];
         for bone in &self.bones {
             let offset = match bone.parent {
                 0 => Vec3::ZERO,
@@ -510,20 +409,10 @@ impl Asf {
     }
 }
 
-fn parse_amc(
-    b: &[u8],
-    asf: &Asf,
-    skeleton: &Skeleton,
-    warnings: &mut Warnings,
-) -> Result<Motion, Error> {
+fn parse_amc(b: &[u8], asf: &Asf, skeleton: &Skeleton, warnings: &mut Warnings) -> Result<Motion, Error> {
     const F: Format = Format::Amc;
     let n = skeleton.len();
-    let by_name: HashMap<&str, usize> = skeleton
-        .joints
-        .iter()
-        .enumerate()
-        .map(|(i, j)| (j.name.as_str(), i))
-        .collect();
+    let by_name: HashMap<&str, usize> = skeleton.joints.iter().enumerate().map(|(i, j)| (j.name.as_str(), i)).collect();
     let mut radians = asf.radians;
     let mut rotations: Vec<Quat> = Vec::new();
     let mut translations: Vec<Vec3> = Vec::new();
@@ -549,10 +438,7 @@ fn parse_amc(
             }
             return Err(error(F, b, at, "a `:` header line among the frames"));
         }
-        if let Some(number) = std::str::from_utf8(head)
-            .ok()
-            .and_then(|s| s.parse::<i64>().ok())
-        {
+        if let Some(number) = std::str::from_utf8(head).ok().and_then(|s| s.parse::<i64>().ok()) {
             if let Some((prev, lines)) = frame {
                 first_frame_lines.get_or_insert(lines);
                 if prev.checked_add(1) != Some(number) && !gap_warned {
@@ -561,10 +447,7 @@ fn parse_amc(
                 }
             }
             if rotations.len() + n > MAX_TRANSFORMS {
-                return Err(Error::Limit {
-                    format: F,
-                    reason: format!("more than {MAX_TRANSFORMS} joint transforms"),
-                });
+                return Err(Error::Limit { format: F, reason: format!("more than {MAX_TRANSFORMS} joint transforms") });
             }
             let rest = skeleton.joints.iter().map(|j| j.offset);
             translations.extend(rest);
@@ -573,47 +456,25 @@ fn parse_amc(
             continue;
         }
         let Some((_, set)) = frame.as_mut() else {
-            return Err(error(
-                F,
-                b,
-                at,
-                format!("`{}` before the first frame number", text(head)),
-            ));
+            return Err(error(F, b, at, format!("`{}` before the first frame number", text(head))));
         };
         let name = text(head);
         let Some(&j) = by_name.get(name.as_str()) else {
             if !unknown.contains(&name) {
-                warnings.push(
-                    at as u64,
-                    format!("bone `{name}` is not in the skeleton; ignored"),
-                );
+                warnings.push(at as u64, format!("bone `{name}` is not in the skeleton; ignored"));
                 unknown.insert(name);
             }
             continue;
         };
         values.clear();
         for t in toks {
-            values.push(
-                number(t)
-                    .ok_or_else(|| error(F, b, at, format!("`{}` is not a number", text(t))))?,
-            );
+            values.push(number(t).ok_or_else(|| error(F, b, at, format!("`{}` is not a number", text(t))))?);
         }
-        let dofs = if j == 0 {
-            &asf.root_order
-        } else {
-            &asf.bones[j - 1].dofs
-        };
+        let dofs = if j == 0 { &asf.root_order } else { &asf.bones[j - 1].dofs };
         if values.len() != dofs.len() {
-            let reason = format!(
-                "bone `{name}` has {} values for its {} dofs",
-                values.len(),
-                dofs.len()
-            );
+            let reason = format!("bone `{name}` has {} values for its {} dofs", values.len(), dofs.len());
             if li + 1 == all.len() && values.len() < dofs.len() {
-                warnings.push(
-                    at as u64,
-                    format!("{reason} (truncated file?); dropped the last frame"),
-                );
+                warnings.push(at as u64, format!("{reason} (truncated file?); dropped the last frame"));
                 rotations.truncate(rotations.len() - n);
                 translations.truncate(translations.len() - n);
                 frame = None;
@@ -650,16 +511,8 @@ fn parse_amc(
         rotations.truncate(rotations.len() - n);
         translations.truncate(translations.len() - n);
     }
-    warnings.push(
-        None,
-        format!("AMC files store no frame rate: assumed {ASSUMED_RATE} Hz"),
-    );
-    Ok(Motion {
-        frame_rate: ASSUMED_RATE,
-        joint_count: n,
-        rotations,
-        translations,
-    })
+    warnings.push(None, format!("AMC files store no frame rate: assumed {ASSUMED_RATE} Hz"));
+    Ok(Motion { frame_rate: ASSUMED_RATE, joint_count: n, rotations, translations })
 }
 
 #[cfg(test)]
@@ -682,17 +535,13 @@ mod tests {
         // `up` runs 2 units along file +Y, which is our +Z; `tip` ends 1 unit along +X.
         let p = f.motion.world_positions(&f.skeleton, 0);
         assert!((p[2] - Vec3::new(0.0, 0.0, 2.0 * unit as f32)).length() < 1e-6);
-        assert!(
-            (f.skeleton.joints[2].end_site.unwrap() - Vec3::new(unit as f32, 0.0, 0.0)).length()
-                < 1e-6
-        );
+        assert!((f.skeleton.joints[2].end_site.unwrap() - Vec3::new(unit as f32, 0.0, 0.0)).length() < 1e-6);
     }
 
     #[test]
     fn dofs_turn_about_the_bone_axis() {
         // `up`'s axis is turned 90° about Z, so its local rx turns about global Y.
-        let amc =
-            ":FULLY-SPECIFIED\r\n:DEGREES\r\n1\r\nroot 1 2 3 0 0 0\r\nup 90 0\r\ntip 0 0.5\r\n";
+        let amc = ":FULLY-SPECIFIED\r\n:DEGREES\r\n1\r\nroot 1 2 3 0 0 0\r\nup 90 0\r\ntip 0 0.5\r\n";
         let f = read_amc(ASF.as_bytes(), amc.as_bytes(), &ReadOptions::default()).unwrap();
         let unit = (0.0254 / 0.45) as f32;
         let p = f.motion.world_positions(&f.skeleton, 0);
@@ -700,17 +549,11 @@ mod tests {
         assert!((p[0] - Vec3::new(1.0, -3.0, 2.0) * unit).length() < 1e-6);
         // rx 90 about the bone's X, which is global Y: `up` still points along Y, so `tip`
         // starts 2 units up, moved by ty 0.5 along the `tip` axis (global Y).
-        assert!(
-            (p[2] - p[0] - Vec3::new(0.0, 0.0, 2.5) * unit).length() < 1e-6,
-            "{p:?}"
-        );
+        assert!((p[2] - p[0] - Vec3::new(0.0, 0.0, 2.5) * unit).length() < 1e-6, "{p:?}");
         // The end site (file +X) is turned 90° about global Y: file -Z, which is our +Y.
         let w = f.motion.world_transforms(&f.skeleton, 0);
         let tip = w[2].1 + w[2].0 * f.skeleton.joints[2].end_site.unwrap();
-        assert!(
-            (tip - p[2] - Vec3::new(0.0, unit, 0.0)).length() < 1e-6,
-            "{tip:?}"
-        );
+        assert!((tip - p[2] - Vec3::new(0.0, unit, 0.0)).length() < 1e-6, "{tip:?}");
     }
 
     #[test]
@@ -718,32 +561,19 @@ mod tests {
         let amc = "1\nroot 0 0 0 0 0 0\nup 1 2\ntip 0 0\n2\nroot 0 0 0 0 0 0\nup 1";
         let f = read_amc(ASF.as_bytes(), amc.as_bytes(), &ReadOptions::default()).unwrap();
         assert_eq!(f.motion.frame_count(), 1);
-        assert!(
-            f.warnings.iter().any(|w| w.message.contains("dropped")),
-            "{:?}",
-            f.warnings
-        );
+        assert!(f.warnings.iter().any(|w| w.message.contains("dropped")), "{:?}", f.warnings);
         let amc = "1\nroot 0 0 0 0 0 0\nup 1\ntip 0 0\n";
-        let e = read_amc(ASF.as_bytes(), amc.as_bytes(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("line 3: bone `up` has 1 values for its 2 dofs"),
-            "{e}"
-        );
+        let e = read_amc(ASF.as_bytes(), amc.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("line 3: bone `up` has 1 values for its 2 dofs"), "{e}");
     }
 
     #[test]
     fn bad_hierarchies_are_errors() {
         let asf = ASF.replace("up tip", "up nothing");
-        let e = read_asf(asf.as_bytes(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
+        let e = read_asf(asf.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
         assert!(e.contains("`nothing`, which is not a bone"), "{e}");
         let asf = ASF.replace("up tip", "up tip\r\n root tip");
-        let e = read_asf(asf.as_bytes(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
+        let e = read_asf(asf.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
         assert!(e.contains("two parents"), "{e}");
     }
 }

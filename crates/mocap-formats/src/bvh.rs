@@ -76,28 +76,17 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
     let mut specs = Vec::with_capacity(joints.len());
     let mut channel_count = 0;
     for j in &joints {
-        specs.push(Spec {
-            offset: j.offset,
-            first: channel_count,
-            channels: j.channels.clone(),
-        });
+        specs.push(Spec { offset: j.offset, first: channel_count, channels: j.channels.clone() });
         channel_count += j.channels.len();
     }
     if channel_count == 0 {
-        return Err(error(
-            b,
-            lx.pos,
-            "the hierarchy declares no channels, so frames hold nothing",
-        ));
+        return Err(error(b, lx.pos, "the hierarchy declares no channels, so frames hold nothing"));
     }
     let rows = parse_frames(b, lx.pos, &specs, channel_count, scale, up, &mut warnings)?;
     if declared_frames != rows.frames as u64 {
         warnings.push(
             None,
-            format!(
-                "the header says {declared_frames} frames but {} follow; kept {}",
-                rows.frames, rows.frames
-            ),
+            format!("the header says {declared_frames} frames but {} follow; kept {}", rows.frames, rows.frames),
         );
     }
 
@@ -108,13 +97,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
         rotations: rows.rotations,
         translations: rows.translations,
     };
-    Ok(SkeletalFile {
-        skeleton,
-        motion,
-        source: Conventions { unit, up },
-        markers: None,
-        warnings,
-    })
+    Ok(SkeletalFile { skeleton, motion, source: Conventions { unit, up }, markers: None, warnings })
 }
 
 /// Writes a skeleton and its motion as BVH.
@@ -128,16 +111,8 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
 /// some frame moves it away from its OFFSET by more than a micrometre. End sites are
 /// written where the skeleton has them. Values have six decimals, and `Frame Time` the
 /// shortest decimal that reads back as the same double.
-pub fn write(
-    skeleton: &Skeleton,
-    motion: &Motion,
-    out: &mut impl Write,
-    options: &WriteOptions,
-) -> Result<(), Error> {
-    let unsupported = |reason: String| Error::Unsupported {
-        format: FORMAT,
-        reason,
-    };
+pub fn write(skeleton: &Skeleton, motion: &Motion, out: &mut impl Write, options: &WriteOptions) -> Result<(), Error> {
+    let unsupported = |reason: String| Error::Unsupported { format: FORMAT, reason };
     skeleton.validate().map_err(|e| unsupported(e.0))?;
     let n = skeleton.len();
     if n == 0 {
@@ -155,10 +130,7 @@ pub fn write(
         )));
     }
     if !(motion.frame_rate.is_finite() && motion.frame_rate > 0.0) {
-        return Err(unsupported(format!(
-            "the frame rate {} is not positive",
-            motion.frame_rate
-        )));
+        return Err(unsupported(format!("the frame rate {} is not positive", motion.frame_rate)));
     }
     let unit = options.unit.unwrap_or(LengthUnit::Centimetre);
     let up = options.up.unwrap_or(UpAxis::Y);
@@ -179,12 +151,7 @@ pub fn write(
         .map(|j| {
             let joint = &skeleton.joints[j];
             joint.parent.is_none()
-                || (0..frames).any(|f| {
-                    (motion.translations[f * n + j] - joint.offset)
-                        .abs()
-                        .max_element()
-                        > 1e-6
-                })
+                || (0..frames).any(|f| (motion.translations[f * n + j] - joint.offset).abs().max_element() > 1e-6)
         })
         .collect();
 
@@ -192,31 +159,21 @@ pub fn write(
     let mut s = String::from("HIERARCHY\n");
     let mut order = Vec::with_capacity(n);
     // (joint, depth, whether its block is finished and only needs closing)
-    let mut stack: Vec<(usize, usize, bool)> = (0..n)
-        .rev()
-        .filter(|&i| skeleton.joints[i].parent.is_none())
-        .map(|i| (i, 0, false))
-        .collect();
+    let mut stack: Vec<(usize, usize, bool)> =
+        (0..n).rev().filter(|&i| skeleton.joints[i].parent.is_none()).map(|i| (i, 0, false)).collect();
     while let Some((j, depth, close)) = stack.pop() {
         let joint = &skeleton.joints[j];
         let tabs = "\t".repeat(depth);
         if close {
             if let Some(e) = joint.end_site {
                 let [x, y, z] = to_file(e);
-                let _ = write!(
-                    s,
-                    "{tabs}\tEnd Site\n{tabs}\t{{\n{tabs}\t\tOFFSET {x:.6} {y:.6} {z:.6}\n{tabs}\t}}\n"
-                );
+                let _ = write!(s, "{tabs}\tEnd Site\n{tabs}\t{{\n{tabs}\t\tOFFSET {x:.6} {y:.6} {z:.6}\n{tabs}\t}}\n");
             }
             let _ = writeln!(s, "{tabs}}}");
             continue;
         }
         order.push(j);
-        let keyword = if joint.parent.is_none() {
-            "ROOT"
-        } else {
-            "JOINT"
-        };
+        let keyword = if joint.parent.is_none() { "ROOT" } else { "JOINT" };
         let [x, y, z] = to_file(joint.offset);
         let channels = if positioned[j] {
             "6 Xposition Yposition Zposition Zrotation Xrotation Yrotation"
@@ -231,11 +188,7 @@ pub fn write(
         stack.push((j, depth, true));
         stack.extend(children[j].iter().rev().map(|&c| (c, depth + 1, false)));
     }
-    let _ = write!(
-        s,
-        "MOTION\nFrames: {frames}\nFrame Time: {}\n",
-        1.0 / motion.frame_rate
-    );
+    let _ = write!(s, "MOTION\nFrames: {frames}\nFrame Time: {}\n", 1.0 / motion.frame_rate);
     crate::put(out, s.as_bytes())?;
 
     for f in 0..frames {
@@ -245,8 +198,7 @@ pub fn write(
                 let [x, y, z] = to_file(motion.translations[f * n + j]);
                 let _ = write!(s, "{x:.6} {y:.6} {z:.6} ");
             }
-            let [z, x, y] =
-                euler_zxy(Rot::from_z_up(motion.rotations[f * n + j], up)).map(f64::to_degrees);
+            let [z, x, y] = euler_zxy(Rot::from_z_up(motion.rotations[f * n + j], up)).map(f64::to_degrees);
             let _ = write!(s, "{z:.6} {x:.6} {y:.6} ");
         }
         s.pop();
@@ -267,21 +219,14 @@ pub(crate) fn gunzip(bytes: &[u8], format: Format) -> Result<Cow<'_, [u8]>, Erro
         .read_to_end(&mut out)
         .map_err(|e| Error::parse(format, None, format!("bad gzip stream: {e}")))?;
     if out.len() as u64 > MAX_UNZIPPED {
-        return Err(Error::Limit {
-            format,
-            reason: "the gzip stream decompresses to more than 2 GiB".into(),
-        });
+        return Err(Error::Limit { format, reason: "the gzip stream decompresses to more than 2 GiB".into() });
     }
     Ok(Cow::Owned(out))
 }
 
 /// The 1-based line number of a byte offset.
 pub(crate) fn line_at(b: &[u8], offset: usize) -> usize {
-    b[..offset.min(b.len())]
-        .iter()
-        .filter(|&&c| c == b'\n')
-        .count()
-        + 1
+    b[..offset.min(b.len())].iter().filter(|&&c| c == b'\n').count() + 1
 }
 
 /// Text from file bytes: UTF-8 when valid, else read as ISO-8859-1 (one char per byte).
@@ -295,19 +240,13 @@ pub(crate) fn text(bytes: &[u8]) -> String {
 /// A finite number from a token.
 #[inline]
 pub(crate) fn number(tok: &[u8]) -> Option<f64> {
-    short_decimal(tok).or_else(|| {
-        std::str::from_utf8(tok)
-            .ok()?
-            .parse::<f64>()
-            .ok()
-            .filter(|v| v.is_finite())
-    })
+    short_decimal(tok).or_else(|| std::str::from_utf8(tok).ok()?.parse::<f64>().ok().filter(|v| v.is_finite()))
 }
 
 /// Exact powers of ten representable in an f64.
 const POW10: [f64; 23] = [
-    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
-    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+    1e21, 1e22,
 ];
 
 /// The common short decimals of motion files (`-12.345678`, `.0083333`, `1e-05`), several
@@ -429,21 +368,9 @@ impl Rot {
     fn matrix(self) -> [[f64; 3]; 3] {
         let [w, x, y, z] = self.0;
         [
-            [
-                1.0 - 2.0 * (y * y + z * z),
-                2.0 * (x * y - w * z),
-                2.0 * (x * z + w * y),
-            ],
-            [
-                2.0 * (x * y + w * z),
-                1.0 - 2.0 * (x * x + z * z),
-                2.0 * (y * z - w * x),
-            ],
-            [
-                2.0 * (x * z - w * y),
-                2.0 * (y * z + w * x),
-                1.0 - 2.0 * (x * x + y * y),
-            ],
+            [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+            [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+            [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
         ]
     }
 }
@@ -516,10 +443,7 @@ impl<'a> Lexer<'a> {
                 return None;
             }
             let start = self.pos;
-            let end = self.b[start..]
-                .iter()
-                .position(|&c| c == b'\n')
-                .map_or(self.b.len(), |i| start + i);
+            let end = self.b[start..].iter().position(|&c| c == b'\n').map_or(self.b.len(), |i| start + i);
             self.pos = (end + 1).min(self.b.len());
             let line = self.b[start..end].trim_ascii();
             if !line.is_empty() {
@@ -530,11 +454,7 @@ impl<'a> Lexer<'a> {
 }
 
 fn error(b: &[u8], offset: usize, reason: impl std::fmt::Display) -> Error {
-    Error::parse(
-        FORMAT,
-        offset as u64,
-        format!("line {}: {reason}", line_at(b, offset)),
-    )
+    Error::parse(FORMAT, offset as u64, format!("line {}: {reason}", line_at(b, offset)))
 }
 
 /// An open `ROOT`/`JOINT`/`End Site` block.
@@ -562,21 +482,13 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
     let mut stack: Vec<Block> = Vec::new();
     loop {
         let Some((at, tok)) = lx.token() else {
-            return Err(error(
-                b,
-                b.len(),
-                "the file ends inside the hierarchy (no MOTION section)",
-            ));
+            return Err(error(b, b.len(), "the file ends inside the hierarchy (no MOTION section)"));
         };
         if let Some(top) = stack.last_mut()
             && !top.opened
         {
             if tok != b"{" {
-                return Err(error(
-                    b,
-                    at,
-                    format!("expected `{{`, found `{}`", text(tok)),
-                ));
+                return Err(error(b, at, format!("expected `{{`, found `{}`", text(tok))));
             }
             top.opened = true;
             continue;
@@ -599,12 +511,7 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
                 if name.is_empty() {
                     return Err(error(b, at, format!("{} without a name", text(tok))));
                 }
-                stack.push(Block {
-                    joint: joints.len(),
-                    end_site: false,
-                    opened: false,
-                    offset: [0.0; 3],
-                });
+                stack.push(Block { joint: joints.len(), end_site: false, opened: false, offset: [0.0; 3] });
                 joints.push(FileJoint {
                     name: text(name),
                     name_at,
@@ -622,12 +529,7 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
                 match stack.last() {
                     Some(top) if !top.end_site => {
                         let joint = top.joint;
-                        stack.push(Block {
-                            joint,
-                            end_site: true,
-                            opened: false,
-                            offset: [0.0; 3],
-                        });
+                        stack.push(Block { joint, end_site: true, opened: false, offset: [0.0; 3] });
                     }
                     _ => return Err(error(b, at, "End Site outside a joint")),
                 }
@@ -639,13 +541,8 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
                 let joint = &mut joints[block.joint];
                 if block.end_site {
                     if joint.end_site.is_some() {
-                        warnings.push(
-                            at as u64,
-                            format!(
-                                "joint `{}` has a second End Site; kept the last",
-                                joint.name
-                            ),
-                        );
+                        warnings
+                            .push(at as u64, format!("joint `{}` has a second End Site; kept the last", joint.name));
                     }
                     joint.end_site = Some(block.offset);
                 } else {
@@ -660,9 +557,7 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
                     let Some((o, t)) = lx.token() else {
                         return Err(error(b, b.len(), "the file ends inside an OFFSET"));
                     };
-                    *v = number(t).ok_or_else(|| {
-                        error(b, o, format!("OFFSET value `{}` is not a number", text(t)))
-                    })?;
+                    *v = number(t).ok_or_else(|| error(b, o, format!("OFFSET value `{}` is not a number", text(t))))?;
                 }
             }
             b"CHANNELS" => {
@@ -673,12 +568,8 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
                 let Some((o, t)) = lx.token() else {
                     return Err(error(b, b.len(), "the file ends inside CHANNELS"));
                 };
-                let count = std::str::from_utf8(t)
-                    .ok()
-                    .and_then(|s| s.parse::<usize>().ok());
-                let count = count.ok_or_else(|| {
-                    error(b, o, format!("channel count `{}` is not a number", text(t)))
-                })?;
+                let count = std::str::from_utf8(t).ok().and_then(|s| s.parse::<usize>().ok());
+                let count = count.ok_or_else(|| error(b, o, format!("channel count `{}` is not a number", text(t))))?;
                 let mut channels = Vec::new();
                 for _ in 0..count {
                     let Some((o, t)) = lx.token() else {
@@ -700,11 +591,7 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
             b"MOTION" => {
                 if let Some(top) = stack.last() {
                     let name = &joints[top.joint].name;
-                    return Err(error(
-                        b,
-                        at,
-                        format!("MOTION before the block of `{name}` is closed (missing `}}`)"),
-                    ));
+                    return Err(error(b, at, format!("MOTION before the block of `{name}` is closed (missing `}}`)")));
                 }
                 if joints.is_empty() {
                     return Err(error(b, at, "the hierarchy has no joints"));
@@ -712,11 +599,7 @@ fn parse_hierarchy(lx: &mut Lexer, warnings: &mut Warnings) -> Result<Vec<FileJo
                 return Ok(joints);
             }
             _ => {
-                return Err(error(
-                    b,
-                    at,
-                    format!("unexpected `{}` in the hierarchy", text(tok)),
-                ));
+                return Err(error(b, at, format!("unexpected `{}` in the hierarchy", text(tok))));
             }
         }
     }
@@ -752,58 +635,30 @@ fn parse_motion_header(lx: &mut Lexer) -> Result<(u64, f64), Error> {
     let (mut frames, mut frame_time) = (None, None);
     while frames.is_none() || frame_time.is_none() {
         let Some((at, line)) = lx.line() else {
-            return Err(error(
-                b,
-                b.len(),
-                "the file ends before `Frames:` and `Frame Time:`",
-            ));
+            return Err(error(b, b.len(), "the file ends before `Frames:` and `Frame Time:`"));
         };
         let (key, value) = match line.iter().position(|&c| c == b':') {
             Some(i) => (&line[..i], line[i + 1..].trim_ascii()),
             None => {
-                let i = line
-                    .iter()
-                    .rposition(|c| c.is_ascii_whitespace())
-                    .unwrap_or(0);
+                let i = line.iter().rposition(|c| c.is_ascii_whitespace()).unwrap_or(0);
                 (&line[..i], line[i..].trim_ascii())
             }
         };
-        let key: Vec<u8> = key
-            .split(|c| c.is_ascii_whitespace())
-            .flat_map(|w| w.iter().map(u8::to_ascii_lowercase))
-            .collect();
+        let key: Vec<u8> =
+            key.split(|c| c.is_ascii_whitespace()).flat_map(|w| w.iter().map(u8::to_ascii_lowercase)).collect();
         match key.as_slice() {
             b"frames" if frames.is_none() => {
-                let n = std::str::from_utf8(value)
-                    .ok()
-                    .and_then(|s| s.parse::<u64>().ok());
-                frames =
-                    Some(n.ok_or_else(|| {
-                        error(b, at, format!("bad frame count `{}`", text(value)))
-                    })?);
+                let n = std::str::from_utf8(value).ok().and_then(|s| s.parse::<u64>().ok());
+                frames = Some(n.ok_or_else(|| error(b, at, format!("bad frame count `{}`", text(value))))?);
             }
             b"frametime" if frame_time.is_none() => {
                 let t = number(value).filter(|&t| t > 0.0);
                 frame_time = Some(t.ok_or_else(|| {
-                    error(
-                        b,
-                        at,
-                        format!(
-                            "bad Frame Time `{}` (expected a positive number of seconds)",
-                            text(value)
-                        ),
-                    )
+                    error(b, at, format!("bad Frame Time `{}` (expected a positive number of seconds)", text(value)))
                 })?);
             }
             _ => {
-                return Err(error(
-                    b,
-                    at,
-                    format!(
-                        "expected `Frames:` or `Frame Time:`, found `{}`",
-                        text(line)
-                    ),
-                ));
+                return Err(error(b, at, format!("expected `Frames:` or `Frame Time:`, found `{}`", text(line))));
             }
         }
     }
@@ -855,35 +710,23 @@ fn parse_frames(
     let mut bounds = vec![start];
     let mut at = start;
     while b.len() - at > CHUNK {
-        at = b[at + CHUNK..]
-            .iter()
-            .position(|&c| c == b'\n')
-            .map_or(b.len(), |i| at + CHUNK + i + 1);
+        at = b[at + CHUNK..].iter().position(|&c| c == b'\n').map_or(b.len(), |i| at + CHUNK + i + 1);
         bounds.push(at);
     }
     if *bounds.last().unwrap_or(&0) != b.len() {
         bounds.push(b.len());
     }
-    let parts: Vec<Result<Rows, (usize, String)>> = bounds
-        .par_windows(2)
-        .map(|w| parse_rows(&b[..w[1]], w[0], specs, channel_count, scale, up))
-        .collect();
+    let parts: Vec<Result<Rows, (usize, String)>> =
+        bounds.par_windows(2).map(|w| parse_rows(&b[..w[1]], w[0], specs, channel_count, scale, up)).collect();
     let mut all = Rows::default();
-    let values: usize = parts
-        .iter()
-        .map(|p| p.as_ref().map_or(0, |r| r.rotations.len()))
-        .sum();
+    let values: usize = parts.iter().map(|p| p.as_ref().map_or(0, |r| r.rotations.len())).sum();
     all.rotations.reserve_exact(values);
     all.translations.reserve_exact(values);
     for part in parts {
         if let Some((o, k)) = all.short
             && !matches!(&part, Ok(r) if r.frames == 0 && r.short.is_none())
         {
-            return Err(error(
-                b,
-                o,
-                format!("a frame has {k} values, expected {channel_count}"),
-            ));
+            return Err(error(b, o, format!("a frame has {k} values, expected {channel_count}")));
         }
         let part = part.map_err(|(o, reason)| error(b, o, reason))?;
         all.frames += part.frames;
@@ -892,12 +735,8 @@ fn parse_frames(
         all.short = part.short;
     }
     if let Some((o, k)) = all.short.take() {
-        warnings.push(
-            o as u64,
-            format!(
-                "the last frame has {k} of {channel_count} values (truncated file?); dropped it"
-            ),
-        );
+        warnings
+            .push(o as u64, format!("the last frame has {k} of {channel_count} values (truncated file?); dropped it"));
     }
     Ok(all)
 }
@@ -918,19 +757,12 @@ fn parse_rows(
     rows.translations.reserve(max_rows * specs.len());
     let mut row = vec![0.0f64; channel_count];
     let (mut i, mut k, mut line_start) = (start, 0usize, start);
-    let end_line = |rows: &mut Rows,
-                    row: &[f64],
-                    k: usize,
-                    line_start: usize|
-     -> Result<(), (usize, String)> {
+    let end_line = |rows: &mut Rows, row: &[f64], k: usize, line_start: usize| -> Result<(), (usize, String)> {
         if k == 0 {
             return Ok(());
         }
         if let Some((o, k)) = rows.short {
-            return Err((
-                o,
-                format!("a frame has {k} values, expected {channel_count}"),
-            ));
+            return Err((o, format!("a frame has {k} values, expected {channel_count}")));
         }
         if k < channel_count {
             rows.short = Some((line_start, k));
@@ -981,11 +813,7 @@ fn parse_rows(
 
 #[inline]
 fn to_vec3(v: [f64; 3], scale: f64) -> Vec3 {
-    Vec3::new(
-        (v[0] * scale) as f32,
-        (v[1] * scale) as f32,
-        (v[2] * scale) as f32,
-    )
+    Vec3::new((v[0] * scale) as f32, (v[1] * scale) as f32, (v[2] * scale) as f32)
 }
 
 /// The extent of the rest pose along the up axis, in file units.
@@ -1017,10 +845,7 @@ fn guess_unit(h: f64) -> (LengthUnit, String) {
         _ => None,
     };
     match unit {
-        Some(u) => (
-            u,
-            format!("BVH declares no unit: guessed {u} from the rest-pose height of {h:.4} units"),
-        ),
+        Some(u) => (u, format!("BVH declares no unit: guessed {u} from the rest-pose height of {h:.4} units")),
         None => (
             LengthUnit::Centimetre,
             format!(
@@ -1031,12 +856,7 @@ fn guess_unit(h: f64) -> (LengthUnit, String) {
     }
 }
 
-fn build_skeleton(
-    joints: Vec<FileJoint>,
-    scale: f64,
-    up: UpAxis,
-    warnings: &mut Warnings,
-) -> Skeleton {
+fn build_skeleton(joints: Vec<FileJoint>, scale: f64, up: UpAxis, warnings: &mut Warnings) -> Skeleton {
     let mut seen = std::collections::HashSet::new();
     // The next suffix to try for each repeated name, so many repeats stay linear.
     let mut next: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
@@ -1053,10 +873,7 @@ fn build_skeleton(
                         break candidate;
                     }
                 };
-                warnings.push(
-                    j.name_at as u64,
-                    format!("joint name `{name}` is used twice; renamed `{unique}`"),
-                );
+                warnings.push(j.name_at as u64, format!("joint name `{name}` is used twice; renamed `{unique}`"));
                 seen.insert(unique.clone());
                 name = unique;
             }
@@ -1092,41 +909,25 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn next(&mut self) -> f64 {
-            self.0 = self
-                .0
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
         }
     }
 
     fn angle_between(a: Rot, b: Rot) -> f64 {
-        let d =
-            a.0.iter()
-                .zip(&b.0)
-                .map(|(x, y)| x * y)
-                .sum::<f64>()
-                .abs()
-                .min(1.0);
+        let d = a.0.iter().zip(&b.0).map(|(x, y)| x * y).sum::<f64>().abs().min(1.0);
         2.0 * d.acos()
     }
 
     fn zxy(a: [f64; 3]) -> Rot {
-        Rot::about(2, a[0])
-            .mul(Rot::about(0, a[1]))
-            .mul(Rot::about(1, a[2]))
+        Rot::about(2, a[0]).mul(Rot::about(0, a[1])).mul(Rot::about(1, a[2]))
     }
 
     #[test]
     fn zxy_decomposition_rebuilds_random_rotations() {
         let mut rng = Lcg(7);
         for _ in 0..10_000 {
-            let q = [
-                rng.next() - 0.5,
-                rng.next() - 0.5,
-                rng.next() - 0.5,
-                rng.next() - 0.5,
-            ];
+            let q = [rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5];
             let n = q.iter().map(|x| x * x).sum::<f64>().sqrt();
             let r = Rot(q.map(|x| x / n));
             let a = euler_zxy(r);
@@ -1140,8 +941,7 @@ mod tests {
         let mut rng = Lcg(11);
         for x in [90.0f64, -90.0, 89.9999999, -89.99999] {
             for _ in 0..200 {
-                let a = [(rng.next() - 0.5) * 360.0, x, (rng.next() - 0.5) * 360.0]
-                    .map(f64::to_radians);
+                let a = [(rng.next() - 0.5) * 360.0, x, (rng.next() - 0.5) * 360.0].map(f64::to_radians);
                 let r = zxy(a);
                 assert!(angle_between(zxy(euler_zxy(r)), r) < 1e-7, "{a:?}");
             }
@@ -1152,24 +952,11 @@ mod tests {
     #[test]
     fn short_decimals_parse_like_the_standard_library() {
         let mut rng = Lcg(3);
-        let fixed = [
-            "-0",
-            "0",
-            "1e-05",
-            ".0083333",
-            "-12.345678",
-            "1.",
-            "+3.5E+2",
-            "123456789012345",
-            "7e22",
-            "7e-22",
-        ];
+        let fixed = ["-0", "0", "1e-05", ".0083333", "-12.345678", "1.", "+3.5E+2", "123456789012345", "7e22", "7e-22"];
         let mut cases: Vec<String> = fixed.iter().map(|s| s.to_string()).collect();
         for _ in 0..20_000 {
             let digits = 1 + (rng.next() * 15.0) as usize;
-            let mut t: String = (0..digits)
-                .map(|_| char::from(b'0' + (rng.next() * 10.0) as u8))
-                .collect();
+            let mut t: String = (0..digits).map(|_| char::from(b'0' + (rng.next() * 10.0) as u8)).collect();
             t.insert((rng.next() * (digits + 1) as f64) as usize, '.');
             if rng.next() < 0.5 {
                 t.insert(0, '-');
@@ -1182,19 +969,10 @@ mod tests {
         for t in &cases {
             let want: f64 = t.parse().unwrap();
             let got = short_decimal(t.as_bytes());
-            assert!(
-                got.is_none_or(|g| g.to_bits() == want.to_bits()),
-                "{t}: {got:?} vs {want}"
-            );
-            assert_eq!(
-                number(t.as_bytes()).map(f64::to_bits),
-                Some(want.to_bits()),
-                "{t}"
-            );
+            assert!(got.is_none_or(|g| g.to_bits() == want.to_bits()), "{t}: {got:?} vs {want}");
+            assert_eq!(number(t.as_bytes()).map(f64::to_bits), Some(want.to_bits()), "{t}");
         }
-        for bad in [
-            "", "-", ".", "1e", "1e+", "1.2.3", "nan", "inf", "1x", "--1",
-        ] {
+        for bad in ["", "-", ".", "1e", "1e+", "1.2.3", "nan", "inf", "1x", "--1"] {
             assert_eq!(number(bad.as_bytes()), None, "{bad}");
         }
     }
@@ -1215,18 +993,8 @@ mod tests {
         // cm (height 170), Y up: file (10, 0, 0) -> (0.1, 0, 0); end site (0, -80, 0) -> (0, 0, -0.8).
         assert!((s.joints[1].offset - Vec3::new(0.1, 0.0, 0.0)).length() < 1e-6);
         assert!((s.joints[1].end_site.unwrap() - Vec3::new(0.0, 0.0, -0.8)).length() < 1e-6);
-        assert_eq!(
-            f.source,
-            Conventions {
-                unit: LengthUnit::Centimetre,
-                up: UpAxis::Y
-            }
-        );
-        assert!(
-            f.warnings.iter().any(|w| w.message.contains("guessed cm")),
-            "{:?}",
-            f.warnings
-        );
+        assert_eq!(f.source, Conventions { unit: LengthUnit::Centimetre, up: UpAxis::Y });
+        assert!(f.warnings.iter().any(|w| w.message.contains("guessed cm")), "{:?}", f.warnings);
         assert_eq!(f.motion.frame_count(), 2);
         assert!((f.motion.frame_rate - 1.0 / 0.008333).abs() < 1e-12);
         // Frame 0: root at file (1, 90, 2) -> (0.01, -0.02, 0.9); the leg turns 90° about X.
@@ -1253,14 +1021,7 @@ mod tests {
     fn rotation_channels_compose_in_listed_order() {
         let file = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 3 Yrotation Xrotation Zrotation\n\
             End Site\n{\nOFFSET 0 100 0\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n30 40 50\n";
-        let f = read_bytes(
-            file.as_bytes(),
-            &ReadOptions {
-                up: Some(UpAxis::Z),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let f = read_bytes(file.as_bytes(), &ReadOptions { up: Some(UpAxis::Z), ..Default::default() }).unwrap();
         let want = Quat::from_rotation_y(30f32.to_radians())
             * Quat::from_rotation_x(40f32.to_radians())
             * Quat::from_rotation_z(50f32.to_radians());
@@ -1272,41 +1033,22 @@ mod tests {
         let cut = &SMALL[..SMALL.len() - 12];
         let f = read_bytes(cut.as_bytes(), &ReadOptions::default()).unwrap();
         assert_eq!(f.motion.frame_count(), 1);
-        assert!(
-            f.warnings.iter().any(|w| w.message.contains("dropped")),
-            "{:?}",
-            f.warnings
-        );
-        assert!(
-            f.warnings
-                .iter()
-                .any(|w| w.message.contains("header says 2 frames but 1"))
-        );
+        assert!(f.warnings.iter().any(|w| w.message.contains("dropped")), "{:?}", f.warnings);
+        assert!(f.warnings.iter().any(|w| w.message.contains("header says 2 frames but 1")));
     }
 
     #[test]
     fn errors_say_where() {
         let bad = SMALL.replace("Xrotation Zrotation", "Xrotation Wrotation");
-        let e = read_bytes(bad.as_bytes(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
+        let e = read_bytes(bad.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
         assert!(e.contains("line 8: unknown channel `Wrotation`"), "{e}");
         let bad = SMALL.replace("90 0 0\r\n", "90 0 x\r\n");
-        let e = read_bytes(bad.as_bytes(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
+        let e = read_bytes(bad.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
         assert!(e.contains("line 18: `x` is not a number"), "{e}");
         let bad = SMALL.replace("1 90 2 0 0 0 90 0 0", "1 90 2 0 0 0 90 0");
-        let e = read_bytes(bad.as_bytes(), &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("line 18: a frame has 8 values, expected 9"),
-            "{e}"
-        );
-        let e = read_bytes(b"HIERARCHY\nROOT a\nOFFSET", &ReadOptions::default())
-            .unwrap_err()
-            .to_string();
+        let e = read_bytes(bad.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
+        assert!(e.contains("line 18: a frame has 8 values, expected 9"), "{e}");
+        let e = read_bytes(b"HIERARCHY\nROOT a\nOFFSET", &ReadOptions::default()).unwrap_err().to_string();
         assert!(e.contains("expected `{`"), "{e}");
     }
 
@@ -1326,14 +1068,8 @@ mod tests {
         let file = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n}\n\
             ROOT a\n{\nOFFSET 1 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n}\n\
             MOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0 0 0 0\n";
-        let f = read_bytes(
-            file.as_bytes(),
-            &ReadOptions {
-                unit: Some(LengthUnit::Metre),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        let f =
+            read_bytes(file.as_bytes(), &ReadOptions { unit: Some(LengthUnit::Metre), ..Default::default() }).unwrap();
         assert_eq!(f.skeleton.joints[1].parent, None);
         assert_eq!(f.skeleton.joints[1].name, "a_2");
         f.skeleton.validate().unwrap();
@@ -1346,17 +1082,19 @@ mod tests {
         let mut out = Vec::new();
         write(&f.skeleton, &motion, &mut out, &WriteOptions::default()).unwrap();
         let text = String::from_utf8(out).unwrap();
-        assert!(text.contains("\tJOINT Left Up Leg:1\n\t{\n\t\tOFFSET 10.000000 -0.000010 -0.000000\n\t\tCHANNELS 3 Zrotation"), "{text}");
+        assert!(
+            text.contains(
+                "\tJOINT Left Up Leg:1\n\t{\n\t\tOFFSET 10.000000 -0.000010 -0.000000\n\t\tCHANNELS 3 Zrotation"
+            ),
+            "{text}"
+        );
         motion.translations[1].x += 0.01;
         let mut out = Vec::new();
         write(&f.skeleton, &motion, &mut out, &WriteOptions::default()).unwrap();
         let text = String::from_utf8(out).unwrap();
         assert!(text.contains("\t\tCHANNELS 6 Xposition"), "{text}");
         let back = read_bytes(text.as_bytes(), &ReadOptions::default()).unwrap();
-        let (a, b) = (
-            motion.world_positions(&f.skeleton, 0),
-            back.motion.world_positions(&back.skeleton, 0),
-        );
+        let (a, b) = (motion.world_positions(&f.skeleton, 0), back.motion.world_positions(&back.skeleton, 0));
         assert!(a.iter().zip(&b).all(|(a, b)| (*a - *b).length() < 1e-6));
     }
 
@@ -1366,12 +1104,7 @@ mod tests {
         let mut motion = f.motion.clone();
         motion.rotations.pop();
         assert!(matches!(
-            write(
-                &f.skeleton,
-                &motion,
-                &mut Vec::new(),
-                &WriteOptions::default()
-            ),
+            write(&f.skeleton, &motion, &mut Vec::new(), &WriteOptions::default()),
             Err(Error::Unsupported { .. })
         ));
     }

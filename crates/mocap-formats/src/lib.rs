@@ -200,7 +200,10 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<Contents, Error> {
 /// Writes a scene, choosing the writer by extension, atomically (see [`write_atomically`]).
 pub fn write(scene: &Scene, path: &Path, options: &WriteOptions) -> Result<(), Error> {
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
-    let missing = |what: &str| Error::Unsupported { format, reason: format!("{format} files need {what}, and there is none to write") };
+    let missing = |what: &str| Error::Unsupported {
+        format,
+        reason: format!("{format} files need {what}, and there is none to write"),
+    };
     match format {
         Format::C3d | Format::Trc => write_markers(scene.markers.ok_or_else(|| missing("markers"))?, path, options),
         Format::Bvh => {
@@ -222,7 +225,9 @@ pub fn write(scene: &Scene, path: &Path, options: &WriteOptions) -> Result<(), E
         }
         #[cfg(not(feature = "fbx"))]
         Format::Fbx => Err(Error::Unsupported { format, reason: "built without the `fbx` feature".into() }),
-        Format::Asf | Format::Amc => Err(Error::Unsupported { format, reason: "ASF/AMC is read, not written (write BVH)".into() }),
+        Format::Asf | Format::Amc => {
+            Err(Error::Unsupported { format, reason: "ASF/AMC is read, not written (write BVH)".into() })
+        }
     }
 }
 
@@ -240,10 +245,9 @@ pub fn read_skeletal(path: &Path, options: &ReadOptions) -> Result<SkeletalFile,
         Format::Fbx => fbx::read_bytes(&bytes, options),
         #[cfg(not(feature = "fbx"))]
         Format::Fbx => Err(Error::Unsupported { format, reason: "built without the `fbx` feature".into() }),
-        Format::Amc => Err(Error::Unsupported {
-            format,
-            reason: "an AMC motion needs its ASF skeleton (use read_amc)".into(),
-        }),
+        Format::Amc => {
+            Err(Error::Unsupported { format, reason: "an AMC motion needs its ASF skeleton (use read_amc)".into() })
+        }
         _ => Err(Error::Unsupported { format, reason: "the file holds no skeleton".into() }),
     }
 }
@@ -257,12 +261,7 @@ pub fn read_amc(amc: &Path, asf: &Path, options: &ReadOptions) -> Result<Skeleta
 
 /// Writes a skeleton and its motion, choosing the writer by extension (BVH only; a
 /// `.bvh.gz` path is gzip-compressed). Written atomically, like [`write_markers`].
-pub fn write_skeletal(
-    skeleton: &Skeleton,
-    motion: &Motion,
-    path: &Path,
-    options: &WriteOptions,
-) -> Result<(), Error> {
+pub fn write_skeletal(skeleton: &Skeleton, motion: &Motion, path: &Path, options: &WriteOptions) -> Result<(), Error> {
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
     if format != Format::Bvh {
         return Err(Error::Unsupported { format, reason: "only BVH is written for skeletons".into() });
@@ -287,7 +286,10 @@ pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Er
     match format {
         Format::C3d => c3d::read_bytes(&bytes, options),
         Format::Trc => trc::read_bytes(&bytes, options),
-        _ => Err(Error::Unsupported { format, reason: "a skeletal file holds no marker take (read it with `read`)".into() }),
+        _ => Err(Error::Unsupported {
+            format,
+            reason: "a skeletal file holds no marker take (read it with `read`)".into(),
+        }),
     }
 }
 
@@ -309,9 +311,9 @@ pub fn write_atomically(
     write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), Error>,
 ) -> Result<(), Error> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().ok_or_else(|| {
-        Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path"))
-    })?;
+    let name = path
+        .file_name()
+        .ok_or_else(|| Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path")))?;
     let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
     let result = (|| {
         let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;

@@ -29,7 +29,8 @@ use mocap_core::{Conventions, LengthUnit, MarkerTake, UpAxis, Vec3};
 use std::io::Write;
 
 /// The header keys, in the order OpenSim writes them.
-const HEADER_KEYS: &str = "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames";
+const HEADER_KEYS: &str =
+    "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames";
 
 /// Past this many positions per byte of file (plus a fixed allowance), rows that leave
 /// trailing cells out would make the take grow faster than the input; a hostile file
@@ -68,11 +69,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
             "not a TRC file: the first line does not start with `PathFileType`",
         ));
     }
-    let sep = if keys_line.text.contains(&b'\t') || !keys_line.text.contains(&b',') {
-        b'\t'
-    } else {
-        b','
-    };
+    let sep = if keys_line.text.contains(&b'\t') || !keys_line.text.contains(&b',') { b'\t' } else { b',' };
     let mut warnings = Warnings::default();
     let header = Header::parse(&keys_line, &values_line, sep, &mut warnings)?;
     let labels = marker_labels(&labels_line, &coords_line, sep, &mut warnings);
@@ -86,20 +83,14 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
         );
     }
 
-    let source = Conventions {
-        unit: options.unit.unwrap_or(header.unit),
-        up: options.up.unwrap_or(UpAxis::Y),
-    };
+    let source = Conventions { unit: options.unit.unwrap_or(header.unit), up: options.up.unwrap_or(UpAxis::Y) };
     let rows = read_rows(bytes, lines, sep, &labels, source, header.num_frames)?;
     if let Some(declared) = header.num_frames
         && declared != rows.count
     {
         warnings.push(
             values_line.offset as u64,
-            format!(
-                "the header says NumFrames {declared} but the file has {} rows; using the rows",
-                rows.count
-            ),
+            format!("the header says NumFrames {declared} but the file has {} rows; using the rows", rows.count),
         );
     }
     if let Some(line) = rows.extra_cells_line {
@@ -121,12 +112,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     take.residuals = vec![0.0; n];
     take.camera_masks = vec![0; n];
     take.source = source;
-    Ok(MarkerFile {
-        take,
-        declared_units: header.units_text,
-        warnings,
-        storage: None,
-    })
+    Ok(MarkerFile { take, declared_units: header.units_text, warnings, storage: None })
 }
 
 /// Writes a take as TRC.
@@ -135,15 +121,10 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     if !(rate.is_finite() && rate > 0.0) {
         return Err(Error::Unsupported {
             format: Format::Trc,
-            reason: format!(
-                "a frame rate of {rate} Hz cannot be written (TRC needs a positive DataRate)"
-            ),
+            reason: format!("a frame rate of {rate} Hz cannot be written (TRC needs a positive DataRate)"),
         });
     }
-    let conv = Conventions {
-        unit: options.unit.unwrap_or(take.source.unit),
-        up: options.up.unwrap_or(take.source.up),
-    };
+    let conv = Conventions { unit: options.unit.unwrap_or(take.source.unit), up: options.up.unwrap_or(take.source.up) };
     let markers = take.marker_count();
     let frames = take.frame_count();
     let first = take.first_frame;
@@ -152,10 +133,7 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     let mut buf = Vec::with_capacity(64 + markers * 40);
     writeln!(buf, "PathFileType\t4\t(X/Y/Z)")?;
     writeln!(buf, "{HEADER_KEYS}")?;
-    writeln!(
-        buf,
-        "{rate}\t{rate}\t{frames}\t{markers}\t{unit}\t{rate}\t{first}\t{frames}"
-    )?;
+    writeln!(buf, "{rate}\t{rate}\t{frames}\t{markers}\t{unit}\t{rate}\t{first}\t{frames}")?;
     buf.extend_from_slice(b"Frame#\tTime");
     for label in &take.labels {
         // A tab or line break inside a label would shift every column after it.
@@ -170,19 +148,10 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
 
     for frame in 0..frames {
         buf.clear();
-        write!(
-            buf,
-            "{}\t{:.6}",
-            u64::from(first) + frame as u64,
-            frame as f64 / rate
-        )?;
+        write!(buf, "{}\t{:.6}", u64::from(first) + frame as u64, frame as f64 / rate)?;
         for marker in 0..markers {
             let i = frame * markers + marker;
-            let p = take
-                .positions
-                .get(i)
-                .copied()
-                .filter(|_| take.valid.get(i) == Some(&true));
+            let p = take.positions.get(i).copied().filter(|_| take.valid.get(i) == Some(&true));
             match p.map(|p| conv.from_internal(p)).filter(|p| p.is_finite()) {
                 Some(p) => write!(buf, "\t{}\t{}\t{}", p.x, p.y, p.z)?,
                 None => buf.extend_from_slice(b"\t\t\t"),
@@ -212,16 +181,8 @@ struct Lines<'a> {
 
 impl<'a> Lines<'a> {
     fn new(bytes: &'a [u8]) -> Lines<'a> {
-        let pos = if bytes.starts_with(b"\xEF\xBB\xBF") {
-            3
-        } else {
-            0
-        };
-        Lines {
-            bytes,
-            pos,
-            number: 0,
-        }
+        let pos = if bytes.starts_with(b"\xEF\xBB\xBF") { 3 } else { 0 };
+        Lines { bytes, pos, number: 0 }
     }
 }
 
@@ -232,11 +193,7 @@ impl<'a> Iterator for Lines<'a> {
         let rest = self.bytes.get(self.pos..).filter(|r| !r.is_empty())?;
         let len = rest.iter().position(|&b| b == b'\n').unwrap_or(rest.len());
         let text = &rest[..len];
-        let line = Line {
-            text: text.strip_suffix(b"\r").unwrap_or(text),
-            offset: self.pos,
-            number: self.number + 1,
-        };
+        let line = Line { text: text.strip_suffix(b"\r").unwrap_or(text), offset: self.pos, number: self.number + 1 };
         self.pos += len + 1;
         self.number += 1;
         Some(line)
@@ -281,12 +238,7 @@ struct Header {
 }
 
 impl Header {
-    fn parse(
-        keys: &Line,
-        values: &Line,
-        sep: u8,
-        warnings: &mut Warnings,
-    ) -> Result<Header, Error> {
+    fn parse(keys: &Line, values: &Line, sep: u8, warnings: &mut Warnings) -> Result<Header, Error> {
         let mut rate = None;
         let mut units = None;
         let mut num_frames = None;
@@ -307,10 +259,7 @@ impl Header {
         }
 
         let rate = match rate {
-            Some((offset, value)) => match std::str::from_utf8(value)
-                .ok()
-                .and_then(|s| s.parse::<f64>().ok())
-            {
+            Some((offset, value)) => match std::str::from_utf8(value).ok().and_then(|s| s.parse::<f64>().ok()) {
                 Some(r) if r.is_finite() && r > 0.0 => r,
                 _ => {
                     return Err(Error::parse(
@@ -329,19 +278,14 @@ impl Header {
             }
         };
 
-        let units_text = units
-            .filter(|(_, v)| !v.is_empty())
-            .map(|(offset, v)| (offset, text(v)));
+        let units_text = units.filter(|(_, v)| !v.is_empty()).map(|(offset, v)| (offset, text(v)));
         let unit = match &units_text {
             Some((offset, t)) => LengthUnit::parse_lenient(t).unwrap_or_else(|| {
                 warnings.push(*offset as u64, format!("unknown Units `{t}`; assuming mm"));
                 LengthUnit::Millimetre
             }),
             None => {
-                warnings.push(
-                    values.offset as u64,
-                    "the header declares no Units; assuming mm",
-                );
+                warnings.push(values.offset as u64, "the header declares no Units; assuming mm");
                 LengthUnit::Millimetre
             }
         };
@@ -350,25 +294,14 @@ impl Header {
             let (offset, value) = cell?;
             let parsed = std::str::from_utf8(value).ok().and_then(|s| s.parse().ok());
             if parsed.is_none() {
-                warnings.push(
-                    offset as u64,
-                    format!("{name} `{}` is not a count; ignored", shown(value)),
-                );
+                warnings.push(offset as u64, format!("{name} `{}` is not a count; ignored", shown(value)));
             }
             parsed
         };
         let num_frames = count("NumFrames", num_frames);
         let num_markers = count("NumMarkers", num_markers);
-        let first_frame =
-            count("OrigDataStartFrame", first_frame).and_then(|n| u32::try_from(n).ok());
-        Ok(Header {
-            rate,
-            unit,
-            units_text: units_text.map(|(_, t)| t),
-            num_frames,
-            num_markers,
-            first_frame,
-        })
+        let first_frame = count("OrigDataStartFrame", first_frame).and_then(|n| u32::try_from(n).ok());
+        Ok(Header { rate, unit, units_text: units_text.map(|(_, t)| t), num_frames, num_markers, first_frame })
     }
 }
 
@@ -377,10 +310,7 @@ impl Header {
 /// empty labels.
 fn marker_labels(labels: &Line, coords: &Line, sep: u8, warnings: &mut Warnings) -> Vec<String> {
     let names: Vec<&[u8]> = cells(labels.text, sep).skip(2).map(|(_, c)| c).collect();
-    let aligned = names
-        .iter()
-        .enumerate()
-        .all(|(i, c)| c.is_empty() || i % 3 == 0);
+    let aligned = names.iter().enumerate().all(|(i, c)| c.is_empty() || i % 3 == 0);
     let mut out: Vec<String> = if aligned {
         names.iter().step_by(3).map(|c| text(c)).collect()
     } else {
@@ -388,19 +318,12 @@ fn marker_labels(labels: &Line, coords: &Line, sep: u8, warnings: &mut Warnings)
             labels.offset as u64,
             "marker labels are not one every three columns; taking the non-empty cells in order",
         );
-        names
-            .iter()
-            .filter(|c| !c.is_empty())
-            .map(|c| text(c))
-            .collect()
+        names.iter().filter(|c| !c.is_empty()).map(|c| text(c)).collect()
     };
     while out.last().is_some_and(String::is_empty) {
         out.pop();
     }
-    let coordinates = cells(coords.text, sep)
-        .skip(2)
-        .filter(|(_, c)| !c.is_empty())
-        .count();
+    let coordinates = cells(coords.text, sep).skip(2).filter(|(_, c)| !c.is_empty()).count();
     if coordinates.div_ceil(3) > out.len() {
         out.resize(coordinates.div_ceil(3), String::new());
     }
@@ -428,14 +351,8 @@ fn read_rows(
     let markers = labels.len();
     let remaining = bytes.len() - lines.pos.min(bytes.len());
     // NumFrames may lie; a position spelled out in a row takes at least three separators.
-    let capacity = declared_frames
-        .unwrap_or(0)
-        .saturating_mul(markers)
-        .min(remaining / 3);
-    let limit = bytes
-        .len()
-        .saturating_mul(MAX_POSITIONS_PER_BYTE)
-        .saturating_add(POSITION_ALLOWANCE);
+    let capacity = declared_frames.unwrap_or(0).saturating_mul(markers).min(remaining / 3);
+    let limit = bytes.len().saturating_mul(MAX_POSITIONS_PER_BYTE).saturating_add(POSITION_ALLOWANCE);
     let mut rows = Rows {
         count: 0,
         first_frame: None,
@@ -444,11 +361,7 @@ fn read_rows(
         extra_cells_line: None,
     };
     for line in lines {
-        if line
-            .text
-            .iter()
-            .all(|&b| b == sep || b.is_ascii_whitespace())
-        {
+        if line.text.iter().all(|&b| b == sep || b.is_ascii_whitespace()) {
             continue;
         }
         if rows.valid.len() + markers > limit {
@@ -465,18 +378,12 @@ fn read_rows(
         }
         let mut cells = cells(line.text, sep);
         let (_, frame_cell) = cells.next().unwrap_or((0, b""));
-        let frame = std::str::from_utf8(frame_cell)
-            .ok()
-            .and_then(|s| s.parse::<u32>().ok());
+        let frame = std::str::from_utf8(frame_cell).ok().and_then(|s| s.parse::<u32>().ok());
         let Some(frame) = frame else {
             return Err(Error::parse(
                 Format::Trc,
                 line.offset as u64,
-                format!(
-                    "line {}, column Frame#: `{}` is not a frame number",
-                    line.number,
-                    shown(frame_cell)
-                ),
+                format!("line {}, column Frame#: `{}` is not a frame number", line.number, shown(frame_cell)),
             ));
         };
         rows.first_frame.get_or_insert(frame);
@@ -490,11 +397,7 @@ fn read_rows(
                     Ok(Some(v)) => *value = v,
                     Ok(None) => measured = false,
                     Err(()) => {
-                        let column = if label.is_empty() {
-                            format!("marker {}", marker + 1)
-                        } else {
-                            label.clone()
-                        };
+                        let column = if label.is_empty() { format!("marker {}", marker + 1) } else { label.clone() };
                         return Err(Error::parse(
                             Format::Trc,
                             (line.offset + offset) as u64,
@@ -509,8 +412,7 @@ fn read_rows(
                 }
             }
             if measured {
-                rows.positions
-                    .push(source.to_internal(Vec3::from_array(xyz)));
+                rows.positions.push(source.to_internal(Vec3::from_array(xyz)));
             } else {
                 rows.positions.push(Vec3::ZERO);
             }
@@ -530,10 +432,7 @@ fn coordinate(cell: &[u8]) -> Result<Option<f32>, ()> {
     if cell.is_empty() {
         return Ok(None);
     }
-    match std::str::from_utf8(cell)
-        .ok()
-        .and_then(|s| s.parse::<f32>().ok())
-    {
+    match std::str::from_utf8(cell).ok().and_then(|s| s.parse::<f32>().ok()) {
         Some(v) => Ok(v.is_finite().then_some(v)),
         None if cell.to_ascii_lowercase().windows(3).any(|w| w == b"nan") => Ok(None),
         None => Err(()),
@@ -550,11 +449,7 @@ mod tests {
 
     fn parse_reason(result: Result<MarkerFile, Error>) -> (Option<u64>, String) {
         match result {
-            Err(Error::Parse {
-                format: Format::Trc,
-                offset,
-                reason,
-            }) => (offset, reason),
+            Err(Error::Parse { format: Format::Trc, offset, reason }) => (offset, reason),
             other => panic!("expected a TRC parse error, got {other:?}"),
         }
     }
@@ -568,25 +463,14 @@ mod tests {
 
     #[test]
     fn write_then_read_keeps_the_take() {
-        let labels = vec![
-            "Male:LFWT".to_string(),
-            "R ASIS".to_string(),
-            "C7".to_string(),
-        ];
+        let labels = vec!["Male:LFWT".to_string(), "R ASIS".to_string(), "C7".to_string()];
         let mut take = MarkerTake::new(59.94, labels, 4);
         take.first_frame = 17;
-        take.source = Conventions {
-            unit: LengthUnit::Millimetre,
-            up: UpAxis::Y,
-        };
+        take.source = Conventions { unit: LengthUnit::Millimetre, up: UpAxis::Y };
         for f in 0..4 {
             for m in 0..3 {
                 if (f + m) % 3 != 0 {
-                    let p = Vec3::new(
-                        0.123_456_7 * f as f32 - 1.5,
-                        2.0 - 0.5 * m as f32,
-                        1e-4 * (f * m) as f32,
-                    );
+                    let p = Vec3::new(0.123_456_7 * f as f32 - 1.5, 2.0 - 0.5 * m as f32, 1e-4 * (f * m) as f32);
                     take.set_position(f, m, p);
                 }
             }
@@ -611,11 +495,7 @@ mod tests {
     fn writes_in_the_requested_convention() {
         let mut take = MarkerTake::new(100.0, vec!["A\tB".into()], 2);
         take.set_position(0, 0, Vec3::new(1.0, 2.0, 3.0));
-        let options = WriteOptions {
-            unit: Some(LengthUnit::Metre),
-            up: Some(UpAxis::Z),
-            ..WriteOptions::default()
-        };
+        let options = WriteOptions { unit: Some(LengthUnit::Metre), up: Some(UpAxis::Z), ..WriteOptions::default() };
         let mut bytes = Vec::new();
         write(&take, &mut bytes, &options).unwrap();
         let text = String::from_utf8(bytes).unwrap();
@@ -628,9 +508,7 @@ mod tests {
 
     #[test]
     fn reads_blank_missing_and_nan_cells_as_unmeasured() {
-        let text = format!(
-            "{HEADER}1\t0\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t\t3\tNaN\tnan\tnan\n3\t0.02\t7\t8\t9\n"
-        );
+        let text = format!("{HEADER}1\t0\t1\t2\t3\t4\t5\t6\n2\t0.01\t1\t\t3\tNaN\tnan\tnan\n3\t0.02\t7\t8\t9\n");
         let file = read(&text).unwrap();
         let take = &file.take;
         assert_eq!(take.frame_count(), 3);
@@ -639,20 +517,13 @@ mod tests {
         // Y up in millimetres: (x, y, z) is (x, -z, y) metres.
         assert!((take.position(0, 1).unwrap() - Vec3::new(0.004, -0.006, 0.005)).length() < 1e-7);
         assert!((take.position(2, 0).unwrap() - Vec3::new(0.007, -0.009, 0.008)).length() < 1e-7);
-        assert_eq!(
-            take.source,
-            Conventions {
-                unit: LengthUnit::Millimetre,
-                up: UpAxis::Y
-            }
-        );
+        assert_eq!(take.source, Conventions { unit: LengthUnit::Millimetre, up: UpAxis::Y });
         assert!(file.warnings.is_empty(), "{:?}", file.warnings);
     }
 
     #[test]
     fn reads_comma_separated_crlf_files() {
-        let text = HEADER.replace('\t', ",").replace('\n', "\r\n")
-            + "5,0,1,2,3,,,\r\n6,0.01,,,,4,5,6,\r\n";
+        let text = HEADER.replace('\t', ",").replace('\n', "\r\n") + "5,0,1,2,3,,,\r\n6,0.01,,,,4,5,6,\r\n";
         let take = read(&text).unwrap().take;
         assert_eq!(take.labels, ["A", "B"]);
         assert_eq!(take.first_frame, 5);
@@ -672,15 +543,10 @@ mod tests {
         assert_eq!(file.take.frame_rate, 250.0);
         assert_eq!(file.take.first_frame, 0);
         assert!((file.take.position(0, 0).unwrap() - Vec3::new(1.0, -3.0, 2.0)).length() < 1e-6);
-        let options = ReadOptions {
-            unit: Some(LengthUnit::Millimetre),
-            up: Some(UpAxis::Z),
-        };
+        let options = ReadOptions { unit: Some(LengthUnit::Millimetre), up: Some(UpAxis::Z) };
         let file = read_bytes(text.as_bytes(), &options).unwrap();
         assert_eq!(file.declared_units.as_deref(), Some("m"));
-        assert!(
-            (file.take.position(0, 0).unwrap() - Vec3::new(0.001, 0.002, 0.003)).length() < 1e-7
-        );
+        assert!((file.take.position(0, 0).unwrap() - Vec3::new(0.001, 0.002, 0.003)).length() < 1e-7);
     }
 
     #[test]
@@ -721,10 +587,7 @@ mod tests {
             DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\n";
         let (offset, reason) = parse_reason(read(truncated));
         assert_eq!(offset, Some(truncated.len() as u64));
-        assert!(
-            reason.starts_with("truncated header: the file ends after 2 of the 5 header lines"),
-            "{reason}"
-        );
+        assert!(reason.starts_with("truncated header: the file ends after 2 of the 5 header lines"), "{reason}");
         let (_, reason) = parse_reason(read("Frame#\tTime\n1\n2\n3\n4\n"));
         assert!(reason.contains("PathFileType"), "{reason}");
     }
@@ -753,9 +616,7 @@ mod tests {
     #[test]
     fn rows_that_grow_faster_than_the_file_are_refused() {
         // 100k markers named on the coordinate line and rows that spell none out.
-        let coords: String = (1..=100_000)
-            .map(|i| format!("\tX{i}\tY{i}\tZ{i}"))
-            .collect();
+        let coords: String = (1..=100_000).map(|i| format!("\tX{i}\tY{i}\tZ{i}")).collect();
         let rows: String = (1..=200).map(|i| format!("{i}\n")).collect();
         let text = format!("PathFileType\nDataRate\n100\nFrame#\tTime\n\t{coords}\n{rows}");
         let (_, reason) = parse_reason(read(&text));

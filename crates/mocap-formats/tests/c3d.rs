@@ -46,7 +46,8 @@ fn sample01_six_variants_agree() {
         assert_eq!(a.labels, b.labels, "{variant}");
         assert_eq!((a.frame_count(), a.frame_rate), (b.frame_count(), b.frame_rate), "{variant}");
         assert_eq!(a.valid, b.valid, "{variant}: validity");
-        let worst = a.positions.iter().zip(&b.positions).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0, f32::max);
+        let worst =
+            a.positions.iter().zip(&b.positions).map(|(p, q)| (*p - *q).abs().max_element()).fold(0.0, f32::max);
         // Float files hold the int values times the scale, so the two agree to a fraction of it.
         assert!(worst <= tolerance_m, "{variant}: positions differ by {worst} m (> {tolerance_m})");
         assert_eq!(a.analog.channels.len(), b.analog.channels.len(), "{variant}");
@@ -75,7 +76,12 @@ fn assert_same_take(a: &MarkerTake, b: &MarkerTake, position_tolerance: f32, nam
     assert_eq!(a.labels, b.labels, "{name}: labels");
     assert_eq!(a.frame_count(), b.frame_count(), "{name}: frames");
     assert_eq!(a.first_frame, b.first_frame, "{name}: first frame");
-    assert!((a.frame_rate - b.frame_rate).abs() < 1e-4 * a.frame_rate.max(1.0), "{name}: rate {} vs {}", a.frame_rate, b.frame_rate);
+    assert!(
+        (a.frame_rate - b.frame_rate).abs() < 1e-4 * a.frame_rate.max(1.0),
+        "{name}: rate {} vs {}",
+        a.frame_rate,
+        b.frame_rate
+    );
     assert_eq!(a.source, b.source, "{name}: conventions");
     assert_eq!(a.valid, b.valid, "{name}: validity");
     for (i, (p, q)) in a.positions.iter().zip(&b.positions).enumerate() {
@@ -106,7 +112,8 @@ fn corpus_round_trips_through_float_storage() {
         let Ok(first) = c3d::read_bytes(&std::fs::read(&path).unwrap(), &ReadOptions::default()) else { continue };
         let mut bytes = Vec::new();
         c3d::write(&first.take, &mut bytes, &WriteOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
-        let second = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap_or_else(|e| panic!("{name}: rewritten file: {e}"));
+        let second =
+            c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap_or_else(|e| panic!("{name}: rewritten file: {e}"));
         assert!(second.warnings.is_empty(), "{name}: our own file reads with warnings: {:?}", second.warnings);
         assert_same_take(&first.take, &second.take, 0.0, &name);
         // Residuals are stored in units of |POINT:SCALE|, which the writer may have to grow.
@@ -114,7 +121,14 @@ fn corpus_round_trips_through_float_storage() {
         for (x, y) in first.take.residuals.iter().zip(&second.take.residuals) {
             assert!((x - y).abs() <= quantum * 0.51 + 1e-9, "{name}: residual {x} vs {y}");
         }
-        let worst = first.take.analog.values.iter().zip(&second.take.analog.values).map(|(x, y)| (x - y).abs() / x.abs().max(1.0)).fold(0.0, f32::max);
+        let worst = first
+            .take
+            .analog
+            .values
+            .iter()
+            .zip(&second.take.analog.values)
+            .map(|(x, y)| (x - y).abs() / x.abs().max(1.0))
+            .fold(0.0, f32::max);
         assert!(worst < 1e-5, "{name}: analog changed by {worst} (relative)");
         assert_parameters_kept(&first.take, &second.take, &name);
     }
@@ -180,13 +194,24 @@ fn many_labels_and_channels_use_continuations() {
     take.analog = Analog {
         rate: 240.0,
         channels: (0..channels)
-            .map(|c| AnalogChannel { label: format!("EMG{c}"), unit: "V".into(), scale: 0.001, offset: (c % 5) as f32, ..AnalogChannel::default() })
+            .map(|c| AnalogChannel {
+                label: format!("EMG{c}"),
+                unit: "V".into(),
+                scale: 0.001,
+                offset: (c % 5) as f32,
+                ..AnalogChannel::default()
+            })
             .collect(),
         sample_count: 6,
         values: (0..channels * 6).map(|i| (i % 97) as f32 * 0.001).collect(),
         general_scale: 1.0,
     };
-    take.events.push(Event { label: "Foot Strike".into(), context: "Left".into(), description: String::new(), time: 0.0125 });
+    take.events.push(Event {
+        label: "Foot Strike".into(),
+        context: "Left".into(),
+        description: String::new(),
+        time: 0.0125,
+    });
     let mut bytes = Vec::new();
     c3d::write(&take, &mut bytes, &WriteOptions::default()).unwrap();
     let back = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
@@ -207,10 +232,10 @@ fn lying_counts_are_bounded_by_the_file() {
     c3d::write(&take, &mut bytes, &WriteOptions::default()).unwrap();
     let honest = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
     assert_eq!(honest.take.frame_count(), 4);
-    // Cut the last frame in half.
+    // Cut the last frame in half: the data starts at the block the header's word 9 names.
+    let data_start = (u16::from_le_bytes([bytes[16], bytes[17]]) as usize - 1) * 512;
     let frame_bytes = 3 * 16;
-    let data_end = bytes.len() - (bytes.len() % 512 == 0) as usize * 0;
-    let trimmed = &bytes[..data_end - (512 - (4 * frame_bytes) % 512) % 512 - frame_bytes / 2];
+    let trimmed = &bytes[..data_start + 3 * frame_bytes + frame_bytes / 2];
     let cut = c3d::read_bytes(trimmed, &ReadOptions::default()).unwrap();
     assert_eq!(cut.take.frame_count(), 3);
     assert!(cut.warnings.iter().any(|w| w.message.contains("whole frames")), "{:?}", cut.warnings);

@@ -5,8 +5,8 @@
 //! take or an error), never panic, and any take it returns must be consistent. Then
 //! proptests check that random takes survive a write and a read.
 //!
-//! `MOCAP_ROBUSTNESS_SCALE=N` reads N times as many variants of each file (the first
-//! ones are the same), for longer soaks in a release build:
+//! `MOCAP_ROBUSTNESS_SCALE=N` reads N times as many variants of each file, for longer
+//! soaks in a release build:
 //! `MOCAP_ROBUSTNESS_SCALE=30 cargo test --release --workspace --test robustness`.
 
 use mocap_core::{Conventions, LengthUnit, MarkerTake, UpAxis, Vec3};
@@ -28,6 +28,10 @@ const BYTES_PER_FILE: usize = 96 << 20;
 const MIN_VARIANTS: usize = 8;
 /// Edits to headers and parameter sections find more than edits to sample data.
 const HEAD: usize = 4096;
+/// Besides the evenly spaced cuts, one every `HEAD_CUT_STEP` bytes of the first
+/// `HEAD_CUTS_WITHIN`, where the header and parameter sections end mid-record.
+const HEAD_CUT_STEP: usize = 256;
+const HEAD_CUTS_WITHIN: usize = 16 << 10;
 
 fn scale() -> usize {
     std::env::var("MOCAP_ROBUSTNESS_SCALE")
@@ -214,8 +218,11 @@ fn check_file(path: &Path, reader: Reader) -> Vec<String> {
     let fraction = (BYTES_PER_FILE as f64 / (len * (TRUNCATIONS + MUTATIONS)) as f64).min(1.0);
     let truncations = ((TRUNCATIONS as f64 * fraction) as usize).max(MIN_VARIANTS) * scale();
     let mutations = ((MUTATIONS as f64 * fraction) as usize).max(MIN_VARIANTS) * scale();
-    for i in 0..truncations {
-        let cut = len * i / truncations;
+    let head_cuts = (HEAD_CUT_STEP..len.min(HEAD_CUTS_WITHIN)).step_by(HEAD_CUT_STEP);
+    for cut in (0..truncations)
+        .map(|i| len * i / truncations)
+        .chain(head_cuts)
+    {
         report(
             format!("truncated to {cut} of {len} bytes"),
             check(reader, &bytes[..cut]),

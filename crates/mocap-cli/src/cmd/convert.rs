@@ -39,10 +39,16 @@ pub fn run(args: &ConvertArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let scene = Scene { skeleton: skeleton.zip(motion.as_ref()), markers: markers.as_ref() };
     if out_format.is_marker_format() && scene.markers.is_none() {
-        bail!("{}: a {in_format} skeleton has no markers to write as {out_format}: write .bvh, .glb, .gltf or .fbx", args.output.display());
+        bail!(
+            "{}: a {in_format} skeleton has no markers to write as {out_format}: write .bvh, .glb, .gltf or .fbx",
+            args.output.display()
+        );
     }
     if out_format == Format::Bvh && scene.skeleton.is_none() {
-        bail!("{}: a {in_format} file has no skeleton to write as BVH: write .c3d, .trc, .glb, .gltf or .fbx", args.output.display());
+        bail!(
+            "{}: a {in_format} file has no skeleton to write as BVH: write .c3d, .trc, .glb, .gltf or .fbx",
+            args.output.display()
+        );
     }
     mocap_formats::write(&scene, &args.output, &write).map_err(|e| with_path(e, &args.output))
 }

@@ -66,18 +66,27 @@ pub fn parse(bytes: &[u8], start: usize, p: Processor, warnings: &mut Warnings) 
             })
         };
         if let Err(reason) = parsed {
-            warnings.push(entry as u64, format!("parameter entry `{name}` is broken ({reason}); ignoring it and what follows"));
+            warnings.push(
+                entry as u64,
+                format!("parameter entry `{name}` is broken ({reason}); ignoring it and what follows"),
+            );
             break;
         }
         if !overflow_warned && body > declared_end {
             overflow_warned = true;
-            warnings.push(entry as u64, "parameters run past the block count declared in the parameter section; reading on");
+            warnings.push(
+                entry as u64,
+                "parameters run past the block count declared in the parameter section; reading on",
+            );
         }
         match next {
             None => break,
             Some(n) if n <= pos as i64 || n as usize >= bytes.len() => {
                 if n <= pos as i64 {
-                    warnings.push(offset_at as u64, format!("entry `{name}` points backwards (offset {offset}); stopping here"));
+                    warnings.push(
+                        offset_at as u64,
+                        format!("entry `{name}` points backwards (offset {offset}); stopping here"),
+                    );
                 }
                 break;
             }
@@ -88,13 +97,20 @@ pub fn parse(bytes: &[u8], start: usize, p: Processor, warnings: &mut Warnings) 
         match groups.iter_mut().find(|g| g.id == gid) {
             Some(g) => {
                 if g.parameters.iter().any(|q| q.name == param.name) {
-                    warnings.push(None, format!("parameter {}:{} is defined twice; keeping the first", g.name, param.name));
+                    warnings
+                        .push(None, format!("parameter {}:{} is defined twice; keeping the first", g.name, param.name));
                 } else {
                     g.parameters.push(param);
                 }
             }
             None => {
-                warnings.push(None, format!("parameter `{}` belongs to group {gid}, which is not defined; kept under GROUP{gid}", param.name));
+                warnings.push(
+                    None,
+                    format!(
+                        "parameter `{}` belongs to group {gid}, which is not defined; kept under GROUP{gid}",
+                        param.name
+                    ),
+                );
                 groups.push(ParameterGroup {
                     id: gid,
                     name: format!("GROUP{gid}"),
@@ -117,7 +133,11 @@ fn parse_group_body(bytes: &[u8], body: usize) -> Result<String, &'static str> {
     Ok(bytes.get(body + 1..body + 1 + n as usize).map(text).unwrap_or_default())
 }
 
-fn parse_parameter_body(bytes: &[u8], body: usize, p: Processor) -> Result<(Vec<u16>, ParamData, String), &'static str> {
+fn parse_parameter_body(
+    bytes: &[u8],
+    body: usize,
+    p: Processor,
+) -> Result<(Vec<u16>, ParamData, String), &'static str> {
     let &kind = bytes.get(body).ok_or("no data type")?;
     let &ndims = bytes.get(body + 1).ok_or("no dimension count")?;
     if ndims > 7 {
@@ -179,7 +199,10 @@ pub fn write(params: &Parameters) -> Result<Vec<u8>, Error> {
             let name = checked_name(&prm.name).map_err(|r| limit(format!("{}:{r}", g.name)))?;
             let desc = truncated(&prm.description);
             if prm.dimensions.len() > 7 || prm.dimensions.iter().any(|&d| d > 255) {
-                return Err(limit(format!("{}:{} has dimensions {:?} (at most 7, each at most 255)", g.name, prm.name, prm.dimensions)));
+                return Err(limit(format!(
+                    "{}:{} has dimensions {:?} (at most 7, each at most 255)",
+                    g.name, prm.name, prm.dimensions
+                )));
             }
             let (kind, data): (i8, Vec<u8>) = match &prm.data {
                 ParamData::Char(v) => (-1, v.clone()),
@@ -189,13 +212,20 @@ pub fn write(params: &Parameters) -> Result<Vec<u8>, Error> {
             };
             let expected: usize = prm.dimensions.iter().map(|&d| d as usize).product();
             if expected != prm.len() {
-                return Err(limit(format!("{}:{} holds {} values but its dimensions {:?} say {expected}", g.name, prm.name, prm.len(), prm.dimensions)));
+                return Err(limit(format!(
+                    "{}:{} holds {} values but its dimensions {:?} say {expected}",
+                    g.name,
+                    prm.name,
+                    prm.len(),
+                    prm.dimensions
+                )));
             }
             out.push(signed_len(name.len(), prm.locked));
             out.push(g.id);
             out.extend_from_slice(&name);
             let offset = 2 + 1 + 1 + prm.dimensions.len() + data.len() + 1 + desc.len();
-            let offset = i16::try_from(offset).map_err(|_| limit(format!("{}:{} is larger than 32 KB", g.name, prm.name)))?;
+            let offset =
+                i16::try_from(offset).map_err(|_| limit(format!("{}:{} is larger than 32 KB", g.name, prm.name)))?;
             out.extend_from_slice(&offset.to_le_bytes());
             out.push(kind as u8);
             out.push(prm.dimensions.len() as u8);

@@ -43,7 +43,11 @@ impl Layout {
 pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Error> {
     let mut warnings = Warnings::default();
     let header_block: &[u8; BLOCK] = bytes.get(..BLOCK).and_then(|b| b.try_into().ok()).ok_or_else(|| {
-        Error::parse(Format::C3d, None, format!("the file is {} bytes, shorter than the 512-byte C3D header", bytes.len()))
+        Error::parse(
+            Format::C3d,
+            None,
+            format!("the file is {} bytes, shorter than the 512-byte C3D header", bytes.len()),
+        )
     })?;
     if bytes[1] != MAGIC {
         return Err(Error::parse(
@@ -66,7 +70,10 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     }
     let code = bytes[param_start + 3];
     let processor = Processor::from_code(code).unwrap_or_else(|| {
-        warnings.push((param_start + 3) as u64, format!("unknown processor code {code} (expected 84, 85 or 86); assuming Intel"));
+        warnings.push(
+            (param_start + 3) as u64,
+            format!("unknown processor code {code} (expected 84, 85 or 86); assuming Intel"),
+        );
         Processor::Intel
     });
     let header = Header::parse(header_block, processor);
@@ -78,7 +85,13 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
         (Some(u), _) => u,
         (None, Some(Some(u))) => u,
         (None, Some(None)) => {
-            warnings.push(None, format!("POINT:UNITS `{}` is not a length unit; assuming mm", declared_units.as_deref().unwrap_or_default()));
+            warnings.push(
+                None,
+                format!(
+                    "POINT:UNITS `{}` is not a length unit; assuming mm",
+                    declared_units.as_deref().unwrap_or_default()
+                ),
+            );
             LengthUnit::Millimetre
         }
         (None, None) => {
@@ -91,7 +104,8 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     let up = options.up.unwrap_or_else(|| declared_up(&parameters, &mut warnings));
     let source = Conventions { unit, up };
 
-    let mut take = MarkerTake::new(layout.frame_rate, point_labels(&parameters, layout.points, &mut warnings), layout.frames);
+    let mut take =
+        MarkerTake::new(layout.frame_rate, point_labels(&parameters, layout.points, &mut warnings), layout.frames);
     take.first_frame = layout.first_frame;
     take.descriptions = padded(concatenated_strings(&parameters, "POINT", "DESCRIPTIONS"), layout.points, String::new);
     take.source = source;
@@ -119,7 +133,13 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
     let scale = match float(ps, "POINT", "SCALE") {
         Some(s) if s.is_finite() => {
             if s.signum() != header.scale.signum() && header.scale != 0.0 {
-                w.push(12, format!("header scale {} and POINT:SCALE {s} disagree on the storage; using POINT:SCALE", header.scale));
+                w.push(
+                    12,
+                    format!(
+                        "header scale {} and POINT:SCALE {s} disagree on the storage; using POINT:SCALE",
+                        header.scale
+                    ),
+                );
             } else if (s - header.scale).abs() > 1e-6 * s.abs() && header.scale != 0.0 {
                 w.push(12, format!("header scale {} and POINT:SCALE {s} differ; using POINT:SCALE (if sizes look wrong, the header may be right)", header.scale));
             }
@@ -141,7 +161,13 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
     let data_start = match count(ps, "POINT", "DATA_START") {
         Some(b) if b > 0 => {
             if b != header.data_start as u32 && header.data_start > 0 {
-                w.push(16, format!("header says data starts at block {}, POINT:DATA_START says {b}; using POINT:DATA_START", header.data_start));
+                w.push(
+                    16,
+                    format!(
+                        "header says data starts at block {}, POINT:DATA_START says {b}; using POINT:DATA_START",
+                        header.data_start
+                    ),
+                );
             }
             b as usize
         }
@@ -151,7 +177,13 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
             }
             header.data_start as usize
         }
-        _ => return Err(Error::parse(Format::C3d, 16, "neither the header nor POINT:DATA_START says where the data starts")),
+        _ => {
+            return Err(Error::parse(
+                Format::C3d,
+                16,
+                "neither the header nor POINT:DATA_START says where the data starts",
+            ));
+        }
     };
     let data_offset = (data_start - 1) * BLOCK;
 
@@ -164,7 +196,7 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
         None
     };
     let first_frame = trial.map_or(header.first_frame as u32, |(s, _)| s);
-    let mut frames = match (count(ps, "POINT", "FRAMES"), trial) {
+    let frames = match (count(ps, "POINT", "FRAMES"), trial) {
         (_, Some((s, e))) if e >= s && e - s + 1 > 65535 => e - s + 1,
         (Some(n), _) if n > 0 => {
             if let Some(h) = header_frames
@@ -205,29 +237,39 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
         // The data layout hangs on this: believe whichever the file's size supports.
         let by_header = header.analog_per_frame as usize;
         let fits = |apf: usize| frames * (points * 4 + apf) * layout.word() <= len.saturating_sub(data_offset);
-        if !fits(layout.analog_per_frame()) && fits(by_header) && by_header % channels == 0 {
+        if !fits(layout.analog_per_frame()) && fits(by_header) && by_header.is_multiple_of(channels) {
             w.push(4, format!("ANALOG parameters give {} analog values per frame but only the header's {by_header} fit the file; using the header", layout.analog_per_frame()));
             layout.samples_per_frame = by_header / channels;
             layout.analog_rate = frame_rate * layout.samples_per_frame as f64;
         } else {
-            w.push(4, format!("header says {by_header} analog values per frame, ANALOG parameters {}; using the parameters", layout.analog_per_frame()));
+            w.push(
+                4,
+                format!(
+                    "header says {by_header} analog values per frame, ANALOG parameters {}; using the parameters",
+                    layout.analog_per_frame()
+                ),
+            );
         }
     }
     if scale == 0.0 && layout.frame_bytes() > 0 {
         w.push(12, "the point scale is 0; reading points as integers with scale 1");
         layout.scale = 1.0;
     }
-    let frame_bytes = layout.frame_bytes();
-    if frame_bytes > 0 {
-        if data_offset > len {
-            return Err(Error::parse(Format::C3d, 16, format!("the data section starts at byte {data_offset}, past the end of the file ({len} bytes)")));
-        }
-        let available = (len - data_offset) / frame_bytes;
-        if available < frames {
-            w.push(len as u64, format!("the file holds {available} whole frames of the {frames} it declares; reading {available}"));
-            frames = available;
-            layout.frames = frames;
-        }
+    if data_offset > len && layout.frame_bytes() > 0 {
+        return Err(Error::parse(
+            Format::C3d,
+            16,
+            format!("the data section starts at byte {data_offset}, past the end of the file ({len} bytes)"),
+        ));
+    }
+    if let Some(available) = len.saturating_sub(data_offset).checked_div(layout.frame_bytes())
+        && available < frames
+    {
+        w.push(
+            len as u64,
+            format!("the file holds {available} whole frames of the {frames} it declares; reading {available}"),
+        );
+        layout.frames = available;
     }
     Ok(layout)
 }
@@ -268,7 +310,7 @@ fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, 
                         // junk above the 16-bit range there (1.7e38): valid, but no
                         // residual or cameras can be read from it.
                         let word = match w {
-                            w if !(w >= 0.0) || !v.is_finite() => None,
+                            w if w.is_nan() || w < 0.0 || !v.is_finite() => None,
                             w if w > 65535.0 => Some(0),
                             w => Some(w as u32),
                         };
@@ -311,19 +353,29 @@ fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w:
         w.push(None, format!("ANALOG:SCALE has {} values for {channels} channels; using 1 for the rest", scales.len()));
     }
     if offsets.len() < channels && ps.get("ANALOG", "OFFSET").is_some() {
-        w.push(None, format!("ANALOG:OFFSET has {} values for {channels} channels; using 0 for the rest", offsets.len()));
+        w.push(
+            None,
+            format!("ANALOG:OFFSET has {} values for {channels} channels; using 0 for the rest", offsets.len()),
+        );
     }
     scales.resize(channels.max(scales.len()), 1.0);
     offsets.resize(channels.max(offsets.len()), 0.0);
-    let labels = padded(concatenated_strings(ps, "ANALOG", "LABELS"), channels, || String::new());
-    let labels = labels.into_iter().enumerate().map(|(i, l)| if l.is_empty() { format!("Channel{}", i + 1) } else { l });
+    let labels = padded(concatenated_strings(ps, "ANALOG", "LABELS"), channels, String::new);
+    let labels =
+        labels.into_iter().enumerate().map(|(i, l)| if l.is_empty() { format!("Channel{}", i + 1) } else { l });
     let descriptions = padded(concatenated_strings(ps, "ANALOG", "DESCRIPTIONS"), channels, String::new);
     let units = padded(concatenated_strings(ps, "ANALOG", "UNITS"), channels, String::new);
     analog.channels = labels
         .zip(descriptions)
         .zip(units)
         .enumerate()
-        .map(|(c, ((label, description), unit))| AnalogChannel { label, description, unit, scale: scales[c], offset: offsets[c] })
+        .map(|(c, ((label, description), unit))| AnalogChannel {
+            label,
+            description,
+            unit,
+            scale: scales[c],
+            offset: offsets[c],
+        })
         .collect();
     analog.general_scale = general_scale;
     let samples = layout.frames * spf;
@@ -372,7 +424,12 @@ fn events(ps: &Parameters, header: &Header) -> Vec<Event> {
     header
         .events
         .iter()
-        .map(|(time, label, _)| Event { label: label.clone(), context: String::new(), description: String::new(), time: decimal(*time) })
+        .map(|(time, label, _)| Event {
+            label: label.clone(),
+            context: String::new(),
+            description: String::new(),
+            time: decimal(*time),
+        })
         .collect()
 }
 

@@ -24,10 +24,16 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     let frames = take.frame_count();
     let limit = |reason: String| Error::Limit { format: Format::C3d, reason };
     let cells = n.checked_mul(frames).ok_or_else(|| limit("marker count times frame count overflows".into()))?;
-    if [take.positions.len(), take.valid.len(), take.residuals.len(), take.camera_masks.len()].iter().any(|&l| l != cells) {
+    if [take.positions.len(), take.valid.len(), take.residuals.len(), take.camera_masks.len()]
+        .iter()
+        .any(|&l| l != cells)
+    {
         return Err(Error::Unsupported {
             format: Format::C3d,
-            reason: format!("the take is inconsistent: {n} markers x {frames} frames but {} positions", take.positions.len()),
+            reason: format!(
+                "the take is inconsistent: {n} markers x {frames} frames but {} positions",
+                take.positions.len()
+            ),
         });
     }
     if n > 65535 {
@@ -228,10 +234,18 @@ fn set_numbers(ps: &mut Parameters, name: &str, values: impl Iterator<Item = Par
     }
     for (i, chunk) in chunks.iter().enumerate() {
         let data = match chunk.first() {
-            Some(ParamData::Int(_)) => {
-                ParamData::Int(chunk.iter().filter_map(|d| if let ParamData::Int(v) = d { v.first().copied() } else { None }).collect())
-            }
-            _ => ParamData::Float(chunk.iter().filter_map(|d| if let ParamData::Float(v) = d { v.first().copied() } else { None }).collect()),
+            Some(ParamData::Int(_)) => ParamData::Int(
+                chunk
+                    .iter()
+                    .filter_map(|d| if let ParamData::Int(v) = d { v.first().copied() } else { None })
+                    .collect(),
+            ),
+            _ => ParamData::Float(
+                chunk
+                    .iter()
+                    .filter_map(|d| if let ParamData::Float(v) = d { v.first().copied() } else { None })
+                    .collect(),
+            ),
         };
         ps.set("ANALOG", &continued(name, i), vec![chunk.len() as u16], data);
     }
@@ -239,7 +253,9 @@ fn set_numbers(ps: &mut Parameters, name: &str, values: impl Iterator<Item = Par
 
 /// Whether `ANALOG:FORMAT` says the analog words (and offsets) are unsigned.
 pub(super) fn analog_is_unsigned(ps: &Parameters) -> bool {
-    ps.get("ANALOG", "FORMAT").and_then(|p| p.strings().into_iter().next()).is_some_and(|f| f.eq_ignore_ascii_case("UNSIGNED"))
+    ps.get("ANALOG", "FORMAT")
+        .and_then(|p| p.strings().into_iter().next())
+        .is_some_and(|f| f.eq_ignore_ascii_case("UNSIGNED"))
 }
 
 fn offset_word(offset: f32, unsigned: bool) -> i16 {
@@ -307,14 +323,18 @@ fn encode_frames(take: &MarkerTake, conv: Conventions, scale: f32, float: bool, 
         }
         let analog_out = &mut out[n * 4 * word..];
         for s in 0..spf {
-            for c in 0..channels {
+            for (c, (gain, channel)) in gains.iter().zip(&a.channels).enumerate() {
                 let value = a.values[c * a.sample_count + f * spf + s];
-                let raw = value / gains[c] + a.channels[c].offset.round();
+                let raw = value / gain + channel.offset.round();
                 let at = (s * channels + c) * word;
                 if float {
                     analog_out[at..at + 4].copy_from_slice(&raw.to_le_bytes());
                 } else {
-                    let q = if unsigned { raw.round().clamp(0.0, 65535.0) as u16 } else { raw.round().clamp(-32768.0, 32767.0) as i16 as u16 };
+                    let q = if unsigned {
+                        raw.round().clamp(0.0, 65535.0) as u16
+                    } else {
+                        raw.round().clamp(-32768.0, 32767.0) as i16 as u16
+                    };
                     analog_out[at..at + 2].copy_from_slice(&q.to_le_bytes());
                 }
             }
