@@ -34,11 +34,7 @@ const HEAD_CUT_STEP: usize = 256;
 const HEAD_CUTS_WITHIN: usize = 16 << 10;
 
 fn scale() -> usize {
-    std::env::var("MOCAP_ROBUSTNESS_SCALE")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .filter(|&n| n > 0)
-        .unwrap_or(1)
+    std::env::var("MOCAP_ROBUSTNESS_SCALE").ok().and_then(|s| s.parse().ok()).filter(|&n| n > 0).unwrap_or(1)
 }
 
 fn testdata() -> Option<PathBuf> {
@@ -52,9 +48,7 @@ struct XorShift(u64);
 impl XorShift {
     /// Seeded from the file name (FNV-1a), so adding a file does not change the others' edits.
     fn seeded(name: &str) -> XorShift {
-        let hash = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-            (h ^ b as u64).wrapping_mul(0x100_0000_01b3)
-        });
+        let hash = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
         XorShift(hash | 1)
     }
 
@@ -90,11 +84,7 @@ fn mutate(bytes: &mut [u8], rng: &mut XorShift) -> Vec<Edit> {
     const TEXT: &[u8] = b"\t\t\n\r,.-+0123456789eEnN ";
     let mut edits = Vec::new();
     for _ in 0..1 + rng.below(4) {
-        let span = if rng.below(2) == 0 {
-            bytes.len().min(HEAD)
-        } else {
-            bytes.len()
-        };
+        let span = if rng.below(2) == 0 { bytes.len().min(HEAD) } else { bytes.len() };
         let at = rng.below(span);
         let new: Vec<u8> = match rng.below(6) {
             0 => vec![rng.next() as u8],
@@ -105,11 +95,7 @@ fn mutate(bytes: &mut [u8], rng: &mut XorShift) -> Vec<Edit> {
             _ => vec![*rng.pick(TEXT)],
         };
         for (offset, new) in (at..bytes.len()).zip(new) {
-            edits.push(Edit {
-                offset,
-                old: bytes[offset],
-                new,
-            });
+            edits.push(Edit { offset, old: bytes[offset], new });
             bytes[offset] = new;
         }
     }
@@ -123,10 +109,7 @@ fn undo(bytes: &mut [u8], edits: &[Edit]) {
 }
 
 fn describe(edits: &[Edit]) -> String {
-    let parts: Vec<String> = edits
-        .iter()
-        .map(|e| format!("[{}] {:#04x}->{:#04x}", e.offset, e.old, e.new))
-        .collect();
+    let parts: Vec<String> = edits.iter().map(|e| format!("[{}] {:#04x}->{:#04x}", e.offset, e.old, e.new)).collect();
     parts.join(", ")
 }
 
@@ -168,12 +151,7 @@ fn check(reader: Reader, bytes: &[u8]) -> Option<String> {
 
 fn inconsistency(take: &MarkerTake) -> Option<String> {
     let n = take.frame_count() * take.marker_count();
-    let lengths = [
-        take.positions.len(),
-        take.valid.len(),
-        take.residuals.len(),
-        take.camera_masks.len(),
-    ];
+    let lengths = [take.positions.len(), take.valid.len(), take.residuals.len(), take.camera_masks.len()];
     if lengths.iter().any(|&l| l != n) {
         return Some(format!(
             "take of {} frames x {} markers holds positions/valid/residuals/masks of {lengths:?}",
@@ -182,11 +160,7 @@ fn inconsistency(take: &MarkerTake) -> Option<String> {
         ));
     }
     if take.descriptions.len() != take.marker_count() {
-        return Some(format!(
-            "{} descriptions for {} markers",
-            take.descriptions.len(),
-            take.marker_count()
-        ));
+        return Some(format!("{} descriptions for {} markers", take.descriptions.len(), take.marker_count()));
     }
     let analog = &take.analog;
     if analog.values.len() != analog.channels.len() * analog.sample_count {
@@ -219,14 +193,8 @@ fn check_file(path: &Path, reader: Reader) -> Vec<String> {
     let truncations = ((TRUNCATIONS as f64 * fraction) as usize).max(MIN_VARIANTS) * scale();
     let mutations = ((MUTATIONS as f64 * fraction) as usize).max(MIN_VARIANTS) * scale();
     let head_cuts = (HEAD_CUT_STEP..len.min(HEAD_CUTS_WITHIN)).step_by(HEAD_CUT_STEP);
-    for cut in (0..truncations)
-        .map(|i| len * i / truncations)
-        .chain(head_cuts)
-    {
-        report(
-            format!("truncated to {cut} of {len} bytes"),
-            check(reader, &bytes[..cut]),
-        );
+    for cut in (0..truncations).map(|i| len * i / truncations).chain(head_cuts) {
+        report(format!("truncated to {cut} of {len} bytes"), check(reader, &bytes[..cut]));
     }
     let mut rng = XorShift::seeded(&name);
     for i in 0..mutations {
@@ -245,28 +213,17 @@ fn readers_survive_truncated_and_corrupted_files() {
         return;
     };
     let mut files: Vec<(PathBuf, Reader)> = Vec::new();
-    for (folder, reader) in [
-        ("c3d", c3d::read_bytes as Reader),
-        ("trc", trc::read_bytes as Reader),
-    ] {
-        let entries =
-            std::fs::read_dir(dir.join(folder)).unwrap_or_else(|e| panic!("{folder}: {e}"));
+    for (folder, reader) in [("c3d", c3d::read_bytes as Reader), ("trc", trc::read_bytes as Reader)] {
+        let entries = std::fs::read_dir(dir.join(folder)).unwrap_or_else(|e| panic!("{folder}: {e}"));
         for entry in entries {
             let path = entry.expect("readable directory entry").path();
-            if path
-                .extension()
-                .is_some_and(|e| e.eq_ignore_ascii_case(folder))
-            {
+            if path.extension().is_some_and(|e| e.eq_ignore_ascii_case(folder)) {
                 files.push((path, reader));
             }
         }
     }
     files.sort();
-    assert!(
-        !files.is_empty(),
-        "no .c3d or .trc files under {}",
-        dir.display()
-    );
+    assert!(!files.is_empty(), "no .c3d or .trc files under {}", dir.display());
 
     // Files run on every core; each read stays on one thread, so catch_unwind sees its panics.
     let next = AtomicUsize::new(0);
@@ -278,10 +235,7 @@ fn readers_survive_truncated_and_corrupted_files() {
                 while let Some((path, reader)) = files.get(next.fetch_add(1, Ordering::Relaxed)) {
                     let found = check_file(path, *reader);
                     if !found.is_empty() {
-                        failures
-                            .lock()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .push((file_name(path), found));
+                        failures.lock().unwrap_or_else(|e| e.into_inner()).push((file_name(path), found));
                     }
                 }
             });
@@ -293,27 +247,14 @@ fn readers_survive_truncated_and_corrupted_files() {
         .iter()
         .map(|(name, found)| {
             let shown: Vec<&str> = found.iter().take(3).map(String::as_str).collect();
-            format!(
-                "{name}: {} failed reads, first: \n  {}",
-                found.len(),
-                shown.join("\n  ")
-            )
+            format!("{name}: {} failed reads, first: \n  {}", found.len(), shown.join("\n  "))
         })
         .collect();
-    assert!(
-        report.is_empty(),
-        "readers failed on {} of {} files:\n{}",
-        report.len(),
-        files.len(),
-        report.join("\n")
-    );
+    assert!(report.is_empty(), "readers failed on {} of {} files:\n{}", report.len(), files.len(), report.join("\n"));
 }
 
 fn file_name(path: &Path) -> String {
-    path.file_name()
-        .unwrap_or_default()
-        .to_string_lossy()
-        .into_owned()
+    path.file_name().unwrap_or_default().to_string_lossy().into_owned()
 }
 
 const RATES: [f64; 8] = [30.0, 50.0, 60.0, 100.0, 120.0, 200.0, 240.0, 250.0];
@@ -352,11 +293,7 @@ fn takes() -> impl Strategy<Value = MarkerTake> {
 }
 
 /// Asserts that `back` is `take` with positions within `tolerance` metres per coordinate.
-fn assert_same_take(
-    back: &MarkerTake,
-    take: &MarkerTake,
-    tolerance: f32,
-) -> Result<(), TestCaseError> {
+fn assert_same_take(back: &MarkerTake, take: &MarkerTake, tolerance: f32) -> Result<(), TestCaseError> {
     prop_assert_eq!(&back.labels, &take.labels);
     prop_assert_eq!(back.frame_rate, take.frame_rate);
     prop_assert_eq!(back.first_frame, take.first_frame);
@@ -364,13 +301,7 @@ fn assert_same_take(
     prop_assert_eq!(&back.valid, &take.valid);
     for (i, (a, b)) in back.positions.iter().zip(&take.positions).enumerate() {
         if take.valid[i] {
-            prop_assert!(
-                (*a - *b).abs().max_element() <= tolerance,
-                "position {}: {} read back as {}",
-                i,
-                b,
-                a
-            );
+            prop_assert!((*a - *b).abs().max_element() <= tolerance, "position {}: {} read back as {}", i, b, a);
         }
     }
     Ok(())
