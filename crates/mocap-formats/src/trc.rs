@@ -124,7 +124,9 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
             reason: format!("a frame rate of {rate} Hz cannot be written (TRC needs a positive DataRate)"),
         });
     }
-    let conv = Conventions { unit: options.unit.unwrap_or(take.source.unit), up: options.up.unwrap_or(take.source.up) };
+    // TRC declares its unit but not its axes, and readers (ours, OpenSim) take it as Y
+    // up: write Y up unless asked otherwise, whatever the source was.
+    let conv = Conventions { unit: options.unit.unwrap_or(take.source.unit), up: options.up.unwrap_or(UpAxis::Y) };
     let markers = take.marker_count();
     let frames = take.frame_count();
     let first = take.first_frame;

@@ -3,6 +3,7 @@
 
 use mocap_core::{Analog, AnalogChannel, Event, MarkerTake, ParamData, Vec3};
 use mocap_formats::c3d::{self, Storage};
+use mocap_formats::trc;
 use mocap_formats::{ReadOptions, WriteOptions};
 use std::path::PathBuf;
 
@@ -153,6 +154,34 @@ fn corpus_round_trips_through_int16_storage() {
             let mut again = Vec::new();
             c3d::write(&second.take, &mut again, &options).unwrap();
             assert_eq!(bytes, again, "{name}: int16 rewrite is not byte-identical");
+        }
+    }
+}
+
+/// C3D -> TRC -> C3D keeps the points: labels, rate, first frame, validity, positions
+/// (TRC writes shortest round-trip decimals, so only unit conversion rounding remains).
+#[test]
+fn corpus_round_trips_through_trc() {
+    for path in corpus() {
+        let name = path.file_name().unwrap().to_string_lossy().to_string();
+        let Ok(first) = c3d::read_bytes(&std::fs::read(&path).unwrap(), &ReadOptions::default()) else { continue };
+        if first.take.frame_rate <= 0.0 {
+            continue; // TRC needs a rate
+        }
+        let mut text = Vec::new();
+        trc::write(&first.take, &mut text, &WriteOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let via_trc = trc::read_bytes(&text, &ReadOptions::default()).unwrap_or_else(|e| panic!("{name}: TRC: {e}"));
+        let mut bytes = Vec::new();
+        c3d::write(&via_trc.take, &mut bytes, &WriteOptions::default()).unwrap();
+        let back = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap().take;
+        let a = &first.take;
+        assert_eq!(a.labels.iter().map(|l| l.trim()).collect::<Vec<_>>(), back.labels, "{name}: labels");
+        assert_eq!((a.frame_count(), a.first_frame), (back.frame_count(), back.first_frame), "{name}");
+        assert!((a.frame_rate - back.frame_rate).abs() < 1e-6 * a.frame_rate, "{name}: rate");
+        assert_eq!(a.valid, back.valid, "{name}: validity");
+        for (i, (p, q)) in a.positions.iter().zip(&back.positions).enumerate() {
+            let d = (*p - *q).abs().max_element();
+            assert!(d <= 1e-6_f32.max(p.abs().max_element() * 4e-7), "{name}: position {i}: {p} vs {q}");
         }
     }
 }
