@@ -19,7 +19,8 @@
 //! TRC declares a unit but no axes. OpenSim, the main producer, is Y up, so the reader
 //! assumes Y up unless [`ReadOptions::up`] says otherwise.
 //!
-//! The writer uses OpenSim's layout (tabs, LF), stores each coordinate with Rust's
+//! The writer uses OpenSim's layout (tabs, LF), writes Y up unless [`WriteOptions::up`]
+//! says otherwise (whatever the take's source axis), stores each coordinate with Rust's
 //! shortest round-trip formatting of the `f32` in the file's unit (exact for `f32`,
 //! never in exponent notation), and leaves blank cells for markers not measured. The
 //! first header line names no file, since the writer does not know one.

@@ -312,15 +312,15 @@ proptest! {
     fn trc_write_then_read_keeps_the_take(
         take in takes(),
         unit in prop::sample::select(&[LengthUnit::Millimetre, LengthUnit::Centimetre, LengthUnit::Metre][..]),
-        up in prop::sample::select(&[UpAxis::Y, UpAxis::Z][..]),
+        up in prop::option::of(prop::sample::select(&[UpAxis::X, UpAxis::Y, UpAxis::Z][..])),
     ) {
         let mut take = take;
-        take.source = Conventions { unit, up };
+        take.source = Conventions { unit, up: UpAxis::Z };
         let mut bytes = Vec::new();
-        trc::write(&take, &mut bytes, &WriteOptions::default()).unwrap();
-        // TRC declares no axes: the reader must be told the ones written.
-        let back = trc::read_bytes(&bytes, &ReadOptions { unit: None, up: Some(up) }).unwrap();
-        prop_assert_eq!(back.take.source, take.source);
+        trc::write(&take, &mut bytes, &WriteOptions { up, ..WriteOptions::default() }).unwrap();
+        // TRC declares no axes: files are Y up unless the reader is told the axis written.
+        let back = trc::read_bytes(&bytes, &ReadOptions { unit: None, up }).unwrap();
+        prop_assert_eq!(back.take.source, Conventions { unit, up: up.unwrap_or(UpAxis::Y) });
         assert_same_take(&back.take, &take, 1e-5)?;
     }
 

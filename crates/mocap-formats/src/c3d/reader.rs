@@ -109,7 +109,8 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     take.first_frame = layout.first_frame;
     take.descriptions = padded(concatenated_strings(&parameters, "POINT", "DESCRIPTIONS"), layout.points, String::new);
     take.source = source;
-    let data = &bytes[layout.data_offset..];
+    // Past the end only when no frame has any bytes: then nothing is read from it.
+    let data = bytes.get(layout.data_offset..).unwrap_or_default();
     decode_points(data, &layout, processor, source, &mut take);
     take.analog = decode_analog(data, &layout, processor, &parameters, &mut warnings);
     take.events = events(&parameters, &header);
@@ -215,7 +216,8 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
     let samples_per_frame = if channels == 0 {
         0
     } else if let Some(ar) = analog_rate_param.filter(|_| frame_rate > 0.0) {
-        ((ar as f64 / frame_rate).round() as usize).max(1)
+        // A corrupt rate could ask for billions of samples per frame; C3D counts them in 16 bits.
+        (ar as f64 / frame_rate).round().clamp(1.0, 65535.0) as usize
     } else if header.analog_samples_per_frame > 0 {
         header.analog_samples_per_frame as usize
     } else {
@@ -236,7 +238,7 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
     if channels > 0 && layout.analog_per_frame() != header.analog_per_frame as usize {
         // The data layout hangs on this: believe whichever the file's size supports.
         let by_header = header.analog_per_frame as usize;
-        let fits = |apf: usize| frames * (points * 4 + apf) * layout.word() <= len.saturating_sub(data_offset);
+        let fits = |apf: usize| frames.saturating_mul((points * 4 + apf) * layout.word()) <= len.saturating_sub(data_offset);
         if !fits(layout.analog_per_frame()) && fits(by_header) && by_header.is_multiple_of(channels) {
             w.push(4, format!("ANALOG parameters give {} analog values per frame but only the header's {by_header} fit the file; using the header", layout.analog_per_frame()));
             layout.samples_per_frame = by_header / channels;
