@@ -282,7 +282,7 @@ pub fn write_skeletal(skeleton: &Skeleton, motion: &Motion, path: &Path, options
 /// Reads a marker file, choosing the reader by extension.
 pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Error> {
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = FileBytes::open(path)?;
     match format {
         Format::C3d => c3d::read_bytes(&bytes, options),
         Format::Trc => trc::read_bytes(&bytes, options),
@@ -303,6 +303,41 @@ pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> 
         Format::Trc => trc::write(take, out, options),
         _ => Err(Error::Unsupported { format, reason: "not a marker format (write scenes with `write`)".into() }),
     })
+}
+
+/// A file's contents: memory-mapped when large (mocap takes reach gigabytes, and copying
+/// them costs as much as decoding), read into memory when small.
+enum FileBytes {
+    Mapped(memmap2::Mmap),
+    Read(Vec<u8>),
+}
+
+impl FileBytes {
+    fn open(path: &Path) -> Result<FileBytes, Error> {
+        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
+        if len >= 1 << 20 {
+            // SAFETY: the map is read-only and dropped before this call returns; a file
+            // truncated meanwhile by another process would fault, as with any mmap reader
+            // (ripgrep makes the same trade).
+            if let Ok(map) = unsafe { memmap2::Mmap::map(&file) } {
+                return Ok(FileBytes::Mapped(map));
+            }
+        }
+        let mut bytes = Vec::with_capacity(len as usize);
+        std::io::Read::read_to_end(&mut &file, &mut bytes).map_err(|e| Error::io(path, e))?;
+        Ok(FileBytes::Read(bytes))
+    }
+}
+
+impl std::ops::Deref for FileBytes {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            FileBytes::Mapped(m) => m,
+            FileBytes::Read(v) => v,
+        }
+    }
 }
 
 /// Runs `write` into a temporary file next to `path`, then renames it to `path`.
