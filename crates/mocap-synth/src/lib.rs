@@ -1,0 +1,19 @@
+/*!
+Synthetic training data for the solver, made from real motions: the `body24` template
+rig and the retargeting of source skeletons onto it ([`rig`], [`retarget`]), marker sets
+skinned to the rig by linear blend skinning ([`markerset`]), per-subject body and suit
+variation, the corruption real optical data suffers ([`corruption`], with gap lengths
+measured from real takes in [`gaps`]), and compact training shards ([`shard`]).
+
+It depends on `mocap-core` only: callers (the `mocap synth` command) read motion files
+with `mocap-formats` and hand the skeletons and motions in, so the solver can read shards
+without pulling in file formats. Conventions are the core's: metres, Z up, seconds.
+*/
+#![deny(missing_docs)]
+
+pub mod corruption;
+pub mod gaps;
+pub mod markerset;
+pub mod retarget;
+pub mod rig;
+pub mod shard;
