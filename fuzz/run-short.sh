@@ -17,10 +17,12 @@ export RUSTC_BOOTSTRAP=1
 cargo fuzz build
 
 failed=()
-for target in c3d trc; do
+for target in c3d trc bvh amc; do
     mkdir -p "corpus/$target"
-    if [ -d "$testdata/$target" ]; then
-        cp "$testdata/$target"/* "corpus/$target/"
+    seeds="$testdata/$target"
+    [ "$target" = amc ] && seeds="$testdata/asf_amc"
+    if [ -d "$seeds" ]; then
+        cp "$seeds"/* "corpus/$target/"
         chmod -R u+w "corpus/$target"
     fi
     echo "== fuzzing $target for ${seconds}s"
