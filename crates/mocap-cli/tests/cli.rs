@@ -27,7 +27,12 @@ fn files(dir: &Path) -> Vec<PathBuf> {
 
 /// What `info --json` says of a file, or the error it gives: the snapshot of one file.
 fn info_snapshot(path: &Path) -> String {
-    let out = mocap(&["info", "--json", "--quiet", path.to_str().unwrap()]);
+    let mut args = vec!["info", "--json", "--quiet", path.to_str().unwrap()];
+    let skeleton = asf_for(path);
+    if let Some(asf) = &skeleton {
+        args.extend(["--skeleton", asf.to_str().unwrap()]);
+    }
+    let out = mocap(&args);
     let stderr = String::from_utf8_lossy(&out.stderr);
     match out.status.code() {
         Some(0) => String::from_utf8(out.stdout).unwrap(),
@@ -40,6 +45,20 @@ fn info_snapshot(path: &Path) -> String {
         }
         code => panic!("{}: exit status {code:?} (a panic?): {stderr}", path.display()),
     }
+}
+
+/// The skeleton of an AMC motion: the ASF beside it whose name starts its name
+/// (`cmu_11_01.amc` -> `cmu_11.asf`, `hdm05_HDM_dg_06-03_03_120.amc` -> `hdm05_HDM_dg.asf`).
+fn asf_for(amc: &Path) -> Option<PathBuf> {
+    if !amc.extension().is_some_and(|e| e.eq_ignore_ascii_case("amc")) {
+        return None;
+    }
+    let stem = amc.file_stem()?.to_string_lossy().to_string();
+    files(amc.parent()?)
+        .into_iter()
+        .filter(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("asf")))
+        .filter(|p| stem.starts_with(p.file_stem().unwrap().to_string_lossy().as_ref()))
+        .max_by_key(|p| p.as_os_str().len())
 }
 
 fn snapshot_corpus(dir: &str, at_least: usize) {
@@ -60,6 +79,16 @@ fn info_json_of_every_c3d_file() {
 #[test]
 fn info_json_of_every_trc_file() {
     snapshot_corpus("trc", 8);
+}
+
+#[test]
+fn info_json_of_every_bvh_file() {
+    snapshot_corpus("bvh", 9);
+}
+
+#[test]
+fn info_json_of_every_asf_amc_file() {
+    snapshot_corpus("asf_amc", 4);
 }
 
 #[test]
