@@ -1,7 +1,7 @@
 """Imports a BVH, FBX or glTF/GLB file with Blender's own importer and dumps the
 evaluated world position of every joint at the requested frames, as JSON.
 
-    python blender_pose.py --format {bvh,fbx,glb} IN OUT.json --frames 0,10,20 [--fps 120]
+    python blender_pose.py --format {bvh,fbx,glb} IN OUT.json --frames 0,10,20 [--fps 120] [--scale 0.01]
 
 Used by crates/mocap-formats/tests/blender.rs to check our writers (and our forward
 kinematics) against an independent reader. Needs `bpy` (Blender as a Python module,
@@ -16,7 +16,10 @@ Output:
      "frame_map": {"i": the Blender frame sampled for our frame i},
      "frames": {"i": {"bone": [x, y, z]}}}
 
-Our frame i is sampled at Blender frame frame_range[0] + i. Positions are in Blender's
+Our frame i is sampled where Blender put its i-th key (key_times[i]; frame_range[0] + i
+when there are fewer keys): importers convert seconds to frames with their own arithmetic
+(not always at whole frames, see blender.rs), and sampling at the key keeps the pose
+check apart from that timing check. Positions are in Blender's
 world space (metres, Z up: the same as mocap-core's). A pose bone's head is its joint,
 so heads are what we compare (tails depend on importer bone-orientation heuristics).
 When the importer makes no armature (glTF nodes that no skin uses become empties), the
@@ -42,6 +45,12 @@ def main():
         help="scene frame rate to set before importing (glTF stores times, not a rate: "
         "its importer turns seconds into frames at the scene's rate)",
     )
+    ap.add_argument(
+        "--scale",
+        type=float,
+        default=0.01,
+        help="BVH only: metres per file unit (our BVH writer stores centimetres)",
+    )
     args = ap.parse_args()
     frames = [int(f) for f in args.frames.split(",") if f.strip()]
 
@@ -63,10 +72,11 @@ def main():
     path = os.path.abspath(args.input)
     if args.format == "bvh":
         # Our BVH writer stores centimetres, Y up, -Z forward (so file (x, y, z) is
-        # (x, -z, y) in Z up): exactly what these options undo.
+        # (x, -z, y) in Z up), which is how our reader reads any BVH: these options
+        # make Blender read it the same way.
         result = bpy.ops.import_anim.bvh(
             filepath=path,
-            global_scale=0.01,
+            global_scale=args.scale,
             rotate_mode="NATIVE",
             axis_forward="-Z",
             axis_up="Y",
@@ -121,7 +131,7 @@ def main():
         "frames": {},
     }
     for i in frames:
-        f = first + i
+        f = keys[i] if i < len(keys) else first + i
         out["frame_map"][str(i)] = f
         if i < len(keys):
             out["key_times"][str(i)] = keys[i]

@@ -12,7 +12,9 @@
 //! rotated) axis, in degrees: `Zrotation Xrotation Yrotation` is R = Rz · Rx · Ry.
 //! Position channels replace the matching component of the joint's OFFSET, as
 //! MotionBuilder and Blender read them, so a joint's local translation is its OFFSET
-//! unless the file animates it. The frame rate is the exact reciprocal of `Frame Time`.
+//! unless the file animates it. The frame rate is the whole (or NTSC) rate whose frame
+//! time prints as the file's `Frame Time` digits (`0.008333` is 120 Hz), else its exact
+//! reciprocal.
 //!
 //! # Units and axes
 //! BVH declares neither. Up is Y unless [`ReadOptions::up`] says otherwise. The unit is
@@ -60,7 +62,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
     let mut warnings = Warnings::default();
     let mut lx = Lexer { b, pos: 0 };
     let joints = parse_hierarchy(&mut lx, &mut warnings)?;
-    let (declared_frames, frame_time) = parse_motion_header(&mut lx)?;
+    let (declared_frames, frame_rate) = parse_motion_header(&mut lx)?;
 
     let up = options.up.unwrap_or(UpAxis::Y);
     let unit = match options.unit {
@@ -92,7 +94,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
 
     let skeleton = build_skeleton(joints, scale, up, &mut warnings);
     let motion = Motion {
-        frame_rate: 1.0 / frame_time,
+        frame_rate,
         joint_count: skeleton.len(),
         rotations: rows.rotations,
         translations: rows.translations,
@@ -653,9 +655,10 @@ fn parse_motion_header(lx: &mut Lexer) -> Result<(u64, f64), Error> {
             }
             b"frametime" if frame_time.is_none() => {
                 let t = number(value).filter(|&t| t > 0.0);
-                frame_time = Some(t.ok_or_else(|| {
+                let t = t.ok_or_else(|| {
                     error(b, at, format!("bad Frame Time `{}` (expected a positive number of seconds)", text(value)))
-                })?);
+                })?;
+                frame_time = Some(rate_from_frame_time(t, value));
             }
             _ => {
                 return Err(error(b, at, format!("expected `Frames:` or `Frame Time:`, found `{}`", text(line))));
@@ -663,6 +666,28 @@ fn parse_motion_header(lx: &mut Lexer) -> Result<(u64, f64), Error> {
         }
     }
     Ok((frames.unwrap_or_default(), frame_time.unwrap_or_default()))
+}
+
+/// The frame rate a `Frame Time` stands for. Files print the time rounded (`0.008333`),
+/// so its reciprocal (120.0048) is not the capture rate: when a whole rate or an NTSC
+/// rate (24000/1001...) prints as exactly the file's digits, that rate is meant.
+/// Otherwise the exact reciprocal is kept.
+fn rate_from_frame_time(t: f64, printed: &[u8]) -> f64 {
+    let Some(decimals) = std::str::from_utf8(printed)
+        .ok()
+        .filter(|s| !s.contains(['e', 'E']))
+        .and_then(|s| s.split_once('.'))
+        .map(|(_, frac)| frac.len())
+    else {
+        return 1.0 / t;
+    };
+    let whole = (1.0 / t).round();
+    let ntsc = ((1.0 / t) * 1.001).round() / 1.001;
+    [whole, ntsc]
+        .into_iter()
+        .filter(|&r| r > 0.0)
+        .find(|&r| (format!("{:.*}", decimals, 1.0 / r).parse::<f64>().ok()) == Some(t))
+        .unwrap_or(1.0 / t)
 }
 
 /// What turns one joint's channel values into its local transform.
@@ -996,7 +1021,7 @@ mod tests {
         assert_eq!(f.source, Conventions { unit: LengthUnit::Centimetre, up: UpAxis::Y });
         assert!(f.warnings.iter().any(|w| w.message.contains("guessed cm")), "{:?}", f.warnings);
         assert_eq!(f.motion.frame_count(), 2);
-        assert!((f.motion.frame_rate - 1.0 / 0.008333).abs() < 1e-12);
+        assert_eq!(f.motion.frame_rate, 120.0, "0.008333 is 1/120 printed to six decimals");
         // Frame 0: root at file (1, 90, 2) -> (0.01, -0.02, 0.9); the leg turns 90° about X.
         assert!((f.motion.root_translation(0) - Vec3::new(0.01, -0.02, 0.9)).length() < 1e-6);
         let p = f.motion.world_positions(s, 0);

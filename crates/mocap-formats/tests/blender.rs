@@ -14,6 +14,9 @@
 //!
 //! Both sides are in metres, Z up (Blender's world space is mocap-core's), so positions
 //! compare directly. Joints are matched by name; bones Blender adds (end sites) are ignored.
+//! Poses are sampled at Blender's key for each of our frames, and where that key lies is
+//! checked apart: at `first + i`, or where a known Blender importer bug puts it (see
+//! [`blender_key_frame`]; printed as a note, not a failure).
 
 use mocap_core::{Motion, Skeleton, Vec3};
 use mocap_formats::{Error, ReadOptions, Scene, WriteOptions};
@@ -106,6 +109,34 @@ struct Row {
     seconds: f64,
     /// Every disagreement; the first is shown.
     mismatches: Vec<String>,
+    /// Known Blender quirks seen (not failures).
+    notes: Vec<String>,
+}
+
+/// Where Blender 4.5 puts its key for our frame `i` when its importer's own arithmetic
+/// is off, with why; `None` where it has no known quirk. Both are Blender bugs that show
+/// only at a rate that is not a whole number (BVH `Frame Time: 0.008333` is 120.0048 fps),
+/// for which Blender stores `fps = round(rate)`, `fps_base = fps / rate`:
+/// - glTF (`io_scene_gltf2/blender/imp/animation_node.py`) turns seconds into frames with
+///   `fps * fps_base` where the scene rate is `fps / fps_base`;
+/// - FBX (`io_scene_fbx/import_fbx.py`, `blen_read_animations`) passes `scene.render.fps`,
+///   the whole-number part, after setting the scene to the file's exact rate.
+fn blender_key_frame(format: &str, v: &Value, i: usize, rate: f64) -> Option<(f64, &'static str)> {
+    let first = v["frame_range"][0].as_f64()?;
+    let fps = v["fps_int"].as_f64()?;
+    let base = v["fps_base"].as_f64()?;
+    let t = i as f64 / rate;
+    match format {
+        "glb" => Some((
+            first + t * fps * base,
+            "Blender's glTF importer converts seconds to frames at fps * fps_base, not fps / fps_base",
+        )),
+        "fbx" => Some((
+            first + t * fps,
+            "Blender's FBX importer converts key times at the whole-number scene fps, not fps / fps_base",
+        )),
+        _ => None,
+    }
 }
 
 #[test]
@@ -209,6 +240,9 @@ fn blender_imports_match_our_forward_kinematics() {
             r.status
         );
     }
+    for r in rows.iter().filter(|r| !r.notes.is_empty()) {
+        let _ = writeln!(table, "note: {} as {}: {}", r.file, r.format, r.notes[0]);
+    }
     let _ = writeln!(table, "total {:.1} s", started.elapsed().as_secs_f64());
     eprintln!("{table}");
 
@@ -267,6 +301,9 @@ fn check(python: &Path, script: &Path, tmp: &Path, take: &Take, job: &Job) -> Ro
 
     let fps = v["fps"].as_f64().unwrap_or(f64::NAN);
     row.fps = format!("{:.4} / {fps:.4}", motion.frame_rate);
+    if job.format == "glb" {
+        row.fps += " (set by us)";
+    }
     // Written so that NaN (no fps in the JSON) counts as a mismatch.
     let fps_ok = (fps - motion.frame_rate).abs() <= 1e-3 * motion.frame_rate;
     if !fps_ok {
@@ -285,12 +322,25 @@ fn check(python: &Path, script: &Path, tmp: &Path, take: &Take, job: &Job) -> Ro
         let ours = motion.world_positions(&take.skeleton, f);
         let theirs = &v["frames"][f.to_string()];
         let sampled = &v["frame_map"][f.to_string()];
-        // A key off the sampled frame explains a pose mismatch: say so.
-        if let (Some(k), Some(s)) = (v["key_times"][f.to_string()].as_f64(), sampled.as_f64())
-            && (k - s).abs() > 1e-3
-        {
-            row.mismatches
-                .push(format!("frame {f}: Blender's key {f} lies at frame {k}, not at the sampled frame {s}"));
+        // Poses are sampled at Blender's key for our frame; here we check where that key is.
+        if let Some(k) = v["key_times"][f.to_string()].as_f64() {
+            let first = v["frame_range"][0].as_f64().unwrap_or(f64::NAN);
+            let right = first + f as f64;
+            if (k - right).abs() > 1e-3 {
+                match blender_key_frame(job.format, &v, f, motion.frame_rate) {
+                    Some((at, why)) if (k - at).abs() <= 1e-3 => {
+                        if row.notes.is_empty() {
+                            row.notes.push(format!(
+                                "frame {f}: Blender's key is at frame {k:.4}, not {right}: {why}; \
+                                 poses are compared at Blender's key"
+                            ));
+                        }
+                    }
+                    _ => row.mismatches.push(format!(
+                        "frame {f}: Blender's key {f} is at frame {k}, not at {right} (first key at {first})"
+                    )),
+                }
+            }
         }
         for (j, joint) in take.skeleton.joints.iter().enumerate() {
             // Our BVH writer trims names; Blender keeps them otherwise.
@@ -322,7 +372,13 @@ fn check(python: &Path, script: &Path, tmp: &Path, take: &Take, job: &Job) -> Ro
         }
     }
     row.joints = matched.len();
-    row.status = if row.mismatches.is_empty() { "ok".into() } else { format!("MISMATCH ({})", row.mismatches.len()) };
+    row.status = if !row.mismatches.is_empty() {
+        format!("MISMATCH ({})", row.mismatches.len())
+    } else if !row.notes.is_empty() {
+        "ok (Blender timing quirk: note)".into()
+    } else {
+        "ok".into()
+    };
     row
 }
 

@@ -274,6 +274,9 @@ fn markers_keep_positions_and_gaps() {
         assert_eq!(m.frame_count(), frames);
         assert_eq!(m.frame_rate, take.frame_rate);
         assert_eq!(m.valid, take.valid);
+        // What was read writes again, an empty skeleton being no skeleton.
+        let again = Scene { skeleton: Some((&back.skeleton, &back.motion)), markers: Some(&m) };
+        fbx::write(&again, &mut Vec::new(), &WriteOptions::default()).unwrap();
         for f in 0..frames {
             for k in 0..2 {
                 if let (Some(a), Some(b)) = (take.position(f, k), m.position(f, k)) {

@@ -148,25 +148,21 @@ fn reference_files_read_with_their_joint_counts() {
     }
 }
 
+/// Read into Z up, standing figures are tallest along Z and the Fox longest along Y.
 #[test]
-fn cesium_man_stands_up_and_robot_armature_is_folded() {
+fn characters_stand_along_z() {
     let Some(dir) = testdata("gltf") else { return };
     for name in ["khronos_CesiumMan.glb", "threejs_RobotExpressive.glb", "bevy_Fox.glb"] {
         let file = read(&std::fs::read(dir.join(name)).unwrap());
         let rest: Vec<Vec3> = file.motion.world_positions(&file.skeleton, 0);
         let (lo, hi) = rest.iter().fold((Vec3::MAX, Vec3::MIN), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
         let extent = hi - lo;
-        eprintln!("{name}: frame 0 extent {extent}");
-        // The Fox is modelled about 1.5 units long, in no particular unit.
-        if name != "bevy_Fox.glb" {
-            assert!((0.1..10.0).contains(&extent.max_element()), "{name}: not human-sized: {extent}");
-        }
-        // Z up: a standing figure is taller than it is deep (the Fox is long, but not tall
-        // in Y: its Y-up body must not end up along Z's neighbour axes swapped).
-        if name != "bevy_Fox.glb" {
-            assert!(extent.z > extent.y && extent.z > 0.5 * extent.x, "{name}: {extent}");
+        if name == "bevy_Fox.glb" {
+            // Modelled about a hundred units long, in no particular unit.
+            assert!(extent.y > extent.z && extent.y > extent.x, "{name}: {extent}");
         } else {
-            assert!(extent.y > extent.z, "{name}: the fox is longer than tall: {extent}");
+            assert!((0.5..5.0).contains(&extent.z), "{name}: not human-sized: {extent}");
+            assert!(extent.z > extent.y && extent.z > 0.5 * extent.x, "{name}: {extent}");
         }
     }
 }
@@ -294,6 +290,100 @@ fn glb_world_matrices_match_forward_kinematics() {
                 assert!(at.length() < 1e-5, "joint {k}: IBM maps its rest position to {at}");
             }
         }
+    }
+}
+
+/// The buffers of a reference file: its GLB BIN chunk or base64 data: URIs.
+fn buffers(file: &::gltf::Gltf) -> Vec<Vec<u8>> {
+    use base64::Engine as _;
+    file.buffers()
+        .map(|b| match b.source() {
+            ::gltf::buffer::Source::Bin => file.blob.clone().unwrap(),
+            ::gltf::buffer::Source::Uri(uri) => {
+                let data = uri.split_once(";base64,").unwrap().1;
+                base64::engine::general_purpose::STANDARD.decode(data).unwrap()
+            }
+        })
+        .collect()
+}
+
+/// A float accessor's values, honouring its view's stride.
+fn strided_floats(accessor: &::gltf::Accessor, buffers: &[Vec<u8>]) -> Vec<f32> {
+    assert_eq!(accessor.data_type(), ::gltf::accessor::DataType::F32);
+    let view = accessor.view().unwrap();
+    let data = &buffers[view.buffer().index()][view.offset()..];
+    let dims = accessor.dimensions().multiplicity();
+    let stride = view.stride().unwrap_or(4 * dims);
+    (0..accessor.count())
+        .flat_map(|i| (0..dims).map(move |c| accessor.offset() + i * stride + 4 * c))
+        .map(|at| f32::from_le_bytes(data[at..at + 4].try_into().unwrap()))
+        .collect()
+}
+
+/// Each reference file's first-skin joints at the animation's first key (where every
+/// channel holds its first value), from glam matrices over the whole node tree (Y up
+/// turned to Z up): our reader's frame 0 must agree, which checks how it folds rest
+/// rotations, scales and non-joint ancestors.
+#[test]
+fn reference_files_match_independent_world_matrices_at_the_first_key() {
+    use ::gltf::animation::{Interpolation, Property};
+    for path in files("gltf", &["gltf", "glb"]) {
+        let name = path.file_name().unwrap().to_str().unwrap().to_owned();
+        let bytes = std::fs::read(&path).unwrap();
+        let file = ::gltf::Gltf::from_slice(&bytes).unwrap();
+        let buffers = buffers(&file);
+        let mut trs: Vec<(GVec3, GQuat, GVec3)> = file
+            .nodes()
+            .map(|n| {
+                let (t, r, s) = n.transform().decomposed();
+                (GVec3::from(t), GQuat::from_array(r), GVec3::from(s))
+            })
+            .collect();
+        let anim = file.animations().next().unwrap();
+        for ch in anim.channels() {
+            let values = strided_floats(&ch.sampler().output(), &buffers);
+            // CUBICSPLINE keys are (in-tangent, value, out-tangent).
+            let first = if ch.sampler().interpolation() == Interpolation::CubicSpline { 1 } else { 0 };
+            let node = ch.target().node().index();
+            match ch.target().property() {
+                Property::Translation => trs[node].0 = GVec3::from_slice(&values[3 * first..]),
+                Property::Rotation => trs[node].1 = GQuat::from_slice(&values[4 * first..]).normalize(),
+                Property::Scale => trs[node].2 = GVec3::from_slice(&values[3 * first..]),
+                Property::MorphTargetWeights => {}
+            }
+        }
+        let mut parent = vec![None; trs.len()];
+        for n in file.nodes() {
+            for c in n.children() {
+                parent[c.index()] = Some(n.index());
+            }
+        }
+        let world = |mut i: usize| {
+            let mut m = Mat4::IDENTITY;
+            loop {
+                let (t, r, s) = trs[i];
+                m = Mat4::from_scale_rotation_translation(s, r, t) * m;
+                match parent[i] {
+                    Some(p) => i = p,
+                    None => break UpAxis::Y.to_z_up(m.w_axis.truncate()),
+                }
+            }
+        };
+        let ours = read(&bytes);
+        let positions = ours.motion.world_positions(&ours.skeleton, 0);
+        let skin = file.skins().next().unwrap();
+        let mut worst = 0.0f32;
+        for joint in skin.joints() {
+            // Our reader names unnamed nodes by index.
+            let joint_name = joint.name().map_or_else(|| format!("node{}", joint.index()), str::to_owned);
+            let k = ours.skeleton.index(&joint_name).unwrap();
+            let want = world(joint.index());
+            // Relative to the figure's size: the Fox is about a hundred units long.
+            let tolerance = TOLERANCE.max(2e-6 * want.length());
+            assert!(positions[k].distance(want) < tolerance, "{name}: `{joint_name}`: {} vs {want}", positions[k]);
+            worst = worst.max(positions[k].distance(want));
+        }
+        eprintln!("{name}: frame 0 agrees with the node tree within {worst}");
     }
 }
 
@@ -620,7 +710,7 @@ fn mutated_documents_never_panic() {
         let mut d = doc.clone();
         for _ in 0..1 + next() % 3 {
             let path = &paths[(next() % paths.len() as u64) as usize];
-            if next() % 8 == 0 {
+            if next().is_multiple_of(8) {
                 let (last, parent) = path.split_last().unwrap();
                 if let Some(serde_json::Value::Object(m)) = d.pointer_mut(&pointer(parent)) {
                     m.remove(last);

@@ -2,9 +2,13 @@
 //! the [`ufbx`] library, and a writer of binary FBX 7.4 (version 7400).
 //!
 //! # What is read
-//! [`read_bytes`] loads the file with ufbx, which converts it to metres, Z up,
-//! right-handed (or, where [`ReadOptions`] override the unit or up axis, to the declared
-//! one), then takes:
+//! [`read_bytes`] loads the file with ufbx as it is stored and converts it to metres,
+//! Z up, right-handed from the unit (`UnitScaleFactor`) and axes (`UpAxis`, `FrontAxis`,
+//! `CoordAxis`) the file declares, or those [`ReadOptions`] name instead. The axis change
+//! is a change of basis A, as in the BVH reader: positions become A·p and rotations
+//! A·R·Aᵀ, so local rotations keep turning about the same bone axes (ufbx's own
+//! conversion only turns the root, which would leave every local axis in file axes).
+//! A left-handed file gives a mirror A and reads as the mirrored motion. Then it takes:
 //!
 //! - **The skeleton**: the nodes that are bones (`LimbNode`, `Limb`, `Root` attributes).
 //!   Bones whose parent is not a bone start a hierarchy; hierarchies under the same parent
@@ -17,12 +21,13 @@
 //!   rest orientation, so each offset is the rest position in the parent joint's rest
 //!   frame, and everything that orients a joint in FBX (pre- and post-rotation, pivots,
 //!   rotation order, the rest rotation itself) ends up in the motion's local rotations.
-//! - **The motion**: the first animation stack, evaluated by ufbx at `start + i / rate`
-//!   for i in 0..n, where `rate` is the scene's frame rate (`TimeMode`, or
-//!   `CustomFrameRate`) and `n` covers the stack's time span. Each joint's world
-//!   transform is taken from ufbx (every layer, inherit mode and constraint-free transform
-//!   rule applied), and turned into a local rotation and translation relative to the
-//!   parent joint, so forward kinematics reproduces ufbx's world joint positions exactly.
+//! - **The motion**: the first animation stack (a warning names the others), evaluated by
+//!   ufbx at `start + i / rate` for i in 0..n, where `rate` is the scene's frame rate
+//!   (`TimeMode`, or `CustomFrameRate`) and `n` covers the stack's time span (or, for a
+//!   stack whose span is empty, its keys'). Each joint's world transform is taken from
+//!   ufbx (layers, pivots, pre- and post-rotation and inherit modes applied) and turned
+//!   into a local rotation and translation relative to the parent joint, so forward
+//!   kinematics reproduces ufbx's world joint positions exactly.
 //!   Whatever sits above the root (an `Armature` null with Blender's 0.01 scale and -90° X
 //!   turn, a Maya group) is folded into the root's transform; scale is not kept. A file
 //!   without animation gives one frame, the rest pose.
@@ -35,10 +40,10 @@
 //! beside the markers. A file with neither is [`Error::Unsupported`]: FBX files of meshes
 //! or cameras (plain transform hierarchies) are not read as skeletons, since almost every
 //! node would become a joint. Hostile input cannot panic: ufbx validates every count and
-//! offset, and frame counts are bounded before anything is allocated from them.
+//! offset, and frames × nodes is bounded (2²⁵ evaluations) before anything is sampled.
 //!
 //! # What is written
-//! [`write`] stores binary FBX 7.4, the version every current importer (Blender, Maya,
+//! [`write()`] stores binary FBX 7.4, the version every current importer (Blender, Maya,
 //! MotionBuilder, Unreal, Unity, ufbx, assimp) reads; Blender refuses ASCII FBX.
 //!
 //! - Y up, front +Z, right +X (`UpAxis` 1) and centimetres (`UnitScaleFactor` 1) unless
@@ -55,7 +60,11 @@
 //!   curves never jump by a turn) and, for roots and joints whose translation leaves the
 //!   rest offset, a translation curve node `T`; one linear key per frame at
 //!   `i / rate` seconds (46 186 158 000 FBX ticks a second). Standard rates get their
-//!   `TimeMode`; others are written as custom with `CustomFrameRate`.
+//!   `TimeMode`; others are written as custom with `CustomFrameRate`. (Blender turns key
+//!   times into frames at the rate rounded to an integer, so at a rate like 120.0048 its
+//!   keys fall slightly off whole frames; readers that work in seconds see them exactly.)
+//!   The file has one rate, the motion's (else the markers'); markers at another rate
+//!   keep their own key times, and read back resampled at the file's rate.
 //! - Markers are `Null` models under a `Markers` null, with translation curves of their
 //!   positions. Where a marker is unmeasured its curve holds the last measured position
 //!   (the first, before any) and a `Visibility` curve is 0 there, 1 elsewhere.

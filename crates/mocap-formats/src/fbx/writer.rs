@@ -7,19 +7,19 @@ use mocap_core::{LengthUnit, MarkerTake, Motion, Quat, Skeleton, UpAxis, Vec3};
 use std::io::Write;
 
 /// FBX time units ("ktime") per second in files before 7.7.
-pub(crate) const KTIME_PER_SECOND: f64 = 46_186_158_000.0;
+const KTIME_PER_SECOND: f64 = 46_186_158_000.0;
 
 /// The FBX version written.
 const VERSION: u32 = 7400;
 
 /// The animation stack (take) name.
-pub(crate) const TAKE: &str = "take";
+const TAKE: &str = "take";
 
 /// Suffix of the leaf bone that stores a joint's end site.
 pub(crate) const END_SUFFIX: &str = "_end";
 
 /// Name of the null that groups the marker nulls.
-pub(crate) const MARKERS_GROUP: &str = "Markers";
+const MARKERS_GROUP: &str = "Markers";
 
 /// Key flags of a linear key as Blender writes them: interpolation linear (bit 2) plus
 /// tangent-mode bits that only matter for cubic keys.
@@ -49,6 +49,8 @@ const TIME_MODE_CUSTOM: i32 = 14;
 /// Writes a scene as binary FBX 7.4; see the module documentation for what goes where.
 pub(crate) fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions) -> Result<(), Error> {
     let unsupported = |reason: String| Error::Unsupported { format: Format::Fbx, reason };
+    // An empty skeleton is no skeleton: what the reader gives for a file of markers only.
+    let scene = Scene { skeleton: scene.skeleton.filter(|(s, m)| !(s.is_empty() && m.joint_count == 0)), ..*scene };
     if scene.skeleton.is_none() && scene.markers.is_none() {
         return Err(unsupported("the scene has neither a skeleton nor markers".into()));
     }
@@ -187,7 +189,8 @@ impl Space {
         let v = self.up.from_z_up(Vec3::new(q.x, q.y, q.z));
         let q = [q.w as f64, v.x as f64, v.y as f64, v.z as f64];
         let n = q.iter().map(|c| c * c).sum::<f64>().sqrt();
-        q.map(|c| c / n)
+        // A zero or non-finite quaternion is no rotation: write the rest orientation.
+        if n > 0.0 && n.is_finite() { q.map(|c| c / n) } else { [1.0, 0.0, 0.0, 0.0] }
     }
 
     /// `(axis, sign)` in the file of one of our axes (as ufbx and the FBX SDK define

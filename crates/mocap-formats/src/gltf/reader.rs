@@ -62,7 +62,7 @@ pub(super) fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<Skeletal
             reason: format!("glTF version {} (only 2.x is read)", root.asset.version),
         });
     }
-    let doc = gltf::Document::from_json(root).map_err(|e| Error::parse(format, None, format!("invalid glTF: {e}")))?;
+    let doc = gltf::Document::from_json(root).map_err(|e| Error::parse(format, None, e.to_string()))?;
     let file =
         File { format, doc: &doc, bin, size: bytes.len(), decoded: doc.buffers().map(|_| OnceCell::new()).collect() };
     let up = options.up.unwrap_or(UpAxis::Y);
@@ -161,6 +161,9 @@ struct Sampled {
     scale: Option<Vec<f64>>,
 }
 
+/// The exact frame rates our writer stores: (skeleton, markers).
+type StoredRates = (Option<f64>, Option<f64>);
+
 /// Frame timing: frame `f` is at `start + f / rate` seconds.
 #[derive(Clone, Copy, Debug)]
 struct Timing {
@@ -169,6 +172,7 @@ struct Timing {
     frames: usize,
 }
 
+/// A validated document with its buffers.
 struct File<'a> {
     format: Format,
     doc: &'a gltf::Document,
@@ -271,20 +275,26 @@ impl File<'_> {
                 view.offset().checked_add(view.length()).and_then(|end| data.get(view.offset()..end)).ok_or_else(
                     || err(format!("buffer view {v} runs past the end of its {}-byte buffer", data.len())),
                 )?;
-            let needed = count.checked_sub(1).map_or(Some(0), |last| {
+            let needed = count.checked_sub(1).map_or(Some(offset), |last| {
                 last.checked_mul(stride).and_then(|n| n.checked_add(elem)).and_then(|n| n.checked_add(offset))
             });
             needed
                 .and_then(|end| view_bytes.get(offset..end))
                 .ok_or_else(|| err(format!("{count} elements run past the end of buffer view {v}")))
         };
-        let mut out = vec![0.0f32; count * dims];
-        if let Some(view) = accessor.view() {
-            let stride = view.stride().unwrap_or(elem);
-            if stride < elem {
-                return Err(err(format!("the stride {stride} is smaller than an element ({elem} bytes)")));
+        // The bytes are checked before anything is allocated for them.
+        let base = match accessor.view() {
+            Some(view) => {
+                let stride = view.stride().unwrap_or(elem);
+                if stride < elem {
+                    return Err(err(format!("the stride {stride} is smaller than an element ({elem} bytes)")));
+                }
+                Some((slice(view, accessor.offset(), count, elem, stride)?, stride))
             }
-            let bytes = slice(view, accessor.offset(), count, elem, stride)?;
+            None => None,
+        };
+        let mut out = vec![0.0f32; count * dims];
+        if let Some((bytes, stride)) = base {
             for (i, v) in out.chunks_exact_mut(dims).enumerate() {
                 let at = i * stride;
                 for (c, v) in v.iter_mut().enumerate() {
@@ -361,56 +371,7 @@ impl File<'_> {
         let in_scene = self.scene_nodes();
         let names: Vec<Option<&str>> = doc.nodes().map(|n| n.name()).collect();
 
-        // The first animation's channels, by node.
-        let mut tracks: Vec<Tracks> = (0..node_count).map(|_| Tracks::default()).collect();
-        let mut stored_rates = (None, None);
-        let animations: Vec<_> = doc.animations().collect();
-        if let Some(anim) = animations.first() {
-            if animations.len() > 1 {
-                let names: Vec<String> = animations[1..]
-                    .iter()
-                    .map(|a| a.name().map_or_else(|| format!("#{}", a.index()), |n| format!("`{n}`")))
-                    .collect();
-                warnings.push(
-                    None,
-                    format!(
-                        "the file has {} animations; read the first ({}), not {}",
-                        animations.len(),
-                        anim.name().map_or_else(|| "#0".to_owned(), |n| format!("`{n}`")),
-                        names.join(", ")
-                    ),
-                );
-            }
-            stored_rates = stored_frame_rates(anim);
-            // gltf's validation skips channel targets, and its accessors panic on bad ones.
-            for (c, channel) in doc.as_json().animations[anim.index()].channels.iter().enumerate() {
-                let node = channel.target.node.value();
-                if node >= node_count {
-                    return Err(self.parse(format!(
-                        "animation {} channel {c} targets node {node}, which does not exist",
-                        anim.index()
-                    )));
-                }
-                if channel.target.path == gltf::json::validation::Checked::Invalid {
-                    return Err(
-                        self.parse(format!("animation {} channel {c} targets an unknown property", anim.index()))
-                    );
-                }
-            }
-            for (c, channel) in anim.channels().enumerate() {
-                let node = channel.target().node().index();
-                let (slot, width) = match channel.target().property() {
-                    Property::Translation => (&mut tracks[node].translation, 3),
-                    Property::Rotation => (&mut tracks[node].rotation, 4),
-                    Property::Scale => (&mut tracks[node].scale, 3),
-                    // Morph target weights are not skeletal motion.
-                    Property::MorphTargetWeights => continue,
-                };
-                if slot.is_none() {
-                    *slot = Some(self.curve(anim.index(), c, &channel, width)?);
-                }
-            }
-        }
+        let (tracks, stored_rates) = self.tracks(warnings)?;
 
         let markers_root =
             (0..node_count).find(|&i| names[i] == Some(MARKERS_NODE) && parents[i].is_none() && in_scene[i]);
@@ -599,6 +560,62 @@ impl File<'_> {
         Ok((skeleton, motion, markers))
     }
 
+    /// The first animation's channels by node, and the frame rates it stores.
+    fn tracks(&self, warnings: &mut Warnings) -> Result<(Vec<Tracks>, StoredRates), Error> {
+        let doc = self.doc;
+        let node_count = doc.nodes().len();
+        let mut tracks: Vec<Tracks> = (0..node_count).map(|_| Tracks::default()).collect();
+        let mut stored_rates = (None, None);
+        let animations: Vec<_> = doc.animations().collect();
+        if let Some(anim) = animations.first() {
+            if animations.len() > 1 {
+                let names: Vec<String> = animations[1..]
+                    .iter()
+                    .map(|a| a.name().map_or_else(|| format!("#{}", a.index()), |n| format!("`{n}`")))
+                    .collect();
+                warnings.push(
+                    None,
+                    format!(
+                        "the file has {} animations; read the first ({}), not {}",
+                        animations.len(),
+                        anim.name().map_or_else(|| "#0".to_owned(), |n| format!("`{n}`")),
+                        names.join(", ")
+                    ),
+                );
+            }
+            stored_rates = stored_frame_rates(anim);
+            // gltf's validation skips channel targets, and its accessors panic on bad ones.
+            for (c, channel) in doc.as_json().animations[anim.index()].channels.iter().enumerate() {
+                let node = channel.target.node.value();
+                if node >= node_count {
+                    return Err(self.parse(format!(
+                        "animation {} channel {c} targets node {node}, which does not exist",
+                        anim.index()
+                    )));
+                }
+                if channel.target.path == gltf::json::validation::Checked::Invalid {
+                    return Err(
+                        self.parse(format!("animation {} channel {c} targets an unknown property", anim.index()))
+                    );
+                }
+            }
+            for (c, channel) in anim.channels().enumerate() {
+                let node = channel.target().node().index();
+                let (slot, width) = match channel.target().property() {
+                    Property::Translation => (&mut tracks[node].translation, 3),
+                    Property::Rotation => (&mut tracks[node].rotation, 4),
+                    Property::Scale => (&mut tracks[node].scale, 3),
+                    // Morph target weights are not skeletal motion.
+                    Property::MorphTargetWeights => continue,
+                };
+                if slot.is_none() {
+                    *slot = Some(self.curve(anim.index(), c, &channel, width)?);
+                }
+            }
+        }
+        Ok((tracks, stored_rates))
+    }
+
     /// Each node's parent, and the nodes in an order where parents come first, checking
     /// that the hierarchy is a forest.
     fn hierarchy(&self) -> Result<(Vec<Option<usize>>, Vec<usize>), Error> {
@@ -697,7 +714,7 @@ impl File<'_> {
             let rate = stored.unwrap_or(DEFAULT_RATE);
             if stored.is_none() {
                 let why = if curves.is_empty() { "no animation" } else { "a single keyframe" };
-                warnings.push(None, format!("the {what} has {why}: read one frame, at an assumed {rate} fps"));
+                warnings.push(None, format!("{why} for the {what}: read one frame, at an assumed {rate} fps"));
             }
             return Ok(Timing { start: if start.is_finite() { start } else { 0.0 }, rate, frames: 1 });
         };
@@ -803,7 +820,7 @@ fn quat(v: [f64; 4]) -> DQuat {
 }
 
 /// The exact rates our writer stores in the animation's extras: (skeleton, markers).
-fn stored_frame_rates(anim: &gltf::Animation) -> (Option<f64>, Option<f64>) {
+fn stored_frame_rates(anim: &gltf::Animation) -> StoredRates {
     type Extras = HashMap<String, Box<gltf::json::extras::RawValue>>;
     let Some(raw) = anim.extras() else { return (None, None) };
     let Ok(extras) = gltf::json::deserialize::from_str::<Extras>(raw.get()) else { return (None, None) };
