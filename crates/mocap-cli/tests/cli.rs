@@ -92,6 +92,16 @@ fn info_json_of_every_asf_amc_file() {
 }
 
 #[test]
+fn info_json_of_every_fbx_file() {
+    snapshot_corpus("fbx", 16);
+}
+
+#[test]
+fn info_json_of_every_gltf_file() {
+    snapshot_corpus("gltf", 5);
+}
+
+#[test]
 fn info_json_has_the_documented_fields() {
     let Some(dir) = shared("c3d") else { return };
     let out = mocap(&["info", "--json", dir.join("cmu_85_02.c3d").to_str().unwrap()]);
