@@ -17,7 +17,7 @@ export RUSTC_BOOTSTRAP=1
 cargo fuzz build
 
 failed=()
-for target in c3d trc bvh amc; do
+for target in c3d trc bvh amc gltf fbx; do
     mkdir -p "corpus/$target"
     seeds="$testdata/$target"
     [ "$target" = amc ] && seeds="$testdata/asf_amc"

@@ -157,7 +157,13 @@ pub(crate) fn read(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, 
 /// Loads the file as it is: ufbx converts no units or axes, [`Space`] does (ufbx's
 /// conversion turns the root only, which would leave every local axis in file axes).
 fn load(bytes: &[u8]) -> Result<ufbx::SceneRoot, Error> {
+    // A corrupt array header can ask ufbx for gigabytes (found by fuzzing); no real file
+    // needs more than a few hundred times its size, even with compressed arrays.
+    let limit = (bytes.len().saturating_mul(256)).clamp(64 << 20, 4 << 30);
+    let allocator = || ufbx::AllocatorOpts { memory_limit: limit, ..Default::default() };
     let opts = ufbx::LoadOpts {
+        temp_allocator: allocator(),
+        result_allocator: allocator(),
         // Only transforms and animation are read: skip vertex data and embedded media.
         ignore_geometry: true,
         ignore_embedded: true,

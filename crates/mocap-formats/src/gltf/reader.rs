@@ -54,8 +54,15 @@ const BASE64: base64::engine::GeneralPurpose = base64::engine::GeneralPurpose::n
 pub(super) fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, Error> {
     let format = if bytes.starts_with(b"glTF") { Format::Glb } else { Format::Gltf };
     let (json, bin) = if format == Format::Glb { split_glb(bytes)? } else { (bytes, None) };
-    let root = gltf::json::Root::from_slice(json)
+    let mut root = gltf::json::Root::from_slice(json)
         .map_err(|e| Error::parse(format, None, format!("not a glTF 2.0 document: {e}")))?;
+    // Meshes play no part in a skeleton animation, and gltf-json's mesh validation
+    // indexes accessors unchecked (a fuzzed file made it panic): drop them unread.
+    root.meshes.clear();
+    for node in &mut root.nodes {
+        node.mesh = None;
+        node.weights = None;
+    }
     if !root.asset.version.starts_with("2.") {
         return Err(Error::Unsupported {
             format,
