@@ -93,12 +93,8 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
     }
 
     let skeleton = build_skeleton(joints, scale, up, &mut warnings);
-    let motion = Motion {
-        frame_rate,
-        joint_count: skeleton.len(),
-        rotations: rows.rotations,
-        translations: rows.translations,
-    };
+    let motion =
+        Motion { frame_rate, joint_count: skeleton.len(), rotations: rows.rotations, translations: rows.translations };
     Ok(SkeletalFile { skeleton, motion, source: Conventions { unit, up }, markers: None, warnings })
 }
 

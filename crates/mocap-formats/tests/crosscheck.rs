@@ -122,9 +122,7 @@ struct Known {
 }
 
 fn known(file: &str, reader: Reader, check: Check) -> Option<&'static Known> {
-    KNOWN.iter().find(|k| {
-        k.file == file && k.reader == reader && (k.check == check || k.check == Check::Any)
-    })
+    KNOWN.iter().find(|k| k.file == file && k.reader == reader && (k.check == check || k.check == Check::Any))
 }
 
 /// What one Python reader read from one file.
@@ -158,40 +156,20 @@ fn find_python(root: &Path) -> Result<PathBuf, String> {
     if !python.exists() {
         let msg = format!("no Python interpreter at {}", python.display());
         assert!(!explicit, "MOCAP_TEST_PYTHON is set but {msg}");
-        return Err(format!(
-            "{msg} (set MOCAP_TEST_PYTHON or create .venv, see .ci/run)"
-        ));
+        return Err(format!("{msg} (set MOCAP_TEST_PYTHON or create .venv, see .ci/run)"));
     }
-    let probe = Command::new(&python)
-        .args(["-c", "import ezc3d, c3d, numpy"])
-        .output();
+    let probe = Command::new(&python).args(["-c", "import ezc3d, c3d, numpy"]).output();
     let failure = match probe {
         Ok(out) if out.status.success() => return Ok(python),
-        Ok(out) => String::from_utf8_lossy(&out.stderr)
-            .trim()
-            .lines()
-            .last()
-            .unwrap_or("")
-            .to_string(),
+        Ok(out) => String::from_utf8_lossy(&out.stderr).trim().lines().last().unwrap_or("").to_string(),
         Err(e) => e.to_string(),
     };
-    let msg = format!(
-        "{} cannot import ezc3d, c3d and numpy: {failure}",
-        python.display()
-    );
+    let msg = format!("{} cannot import ezc3d, c3d and numpy: {failure}", python.display());
     assert!(!explicit, "MOCAP_TEST_PYTHON is set but {msg}");
-    Err(format!(
-        "{msg} (pip install -r tests/python/requirements.txt)"
-    ))
+    Err(format!("{msg} (pip install -r tests/python/requirements.txt)"))
 }
 
-fn run_dump(
-    python: &Path,
-    script: &Path,
-    file: &Path,
-    reader: Reader,
-    out_dir: &Path,
-) -> Result<Dump, String> {
+fn run_dump(python: &Path, script: &Path, file: &Path, reader: Reader, out_dir: &Path) -> Result<Dump, String> {
     let stem = file.file_stem().unwrap_or_default().to_string_lossy();
     let prefix = out_dir.join(format!("{stem}.{}", reader.arg()));
     let json_path = out_dir.join(format!("{stem}.{}.json", reader.arg()));
@@ -212,19 +190,13 @@ fn run_dump(
             String::from_utf8_lossy(&out.stderr).trim()
         ));
     }
-    let text =
-        std::fs::read_to_string(&json_path).map_err(|e| format!("{}: {e}", json_path.display()))?;
-    let json: Value =
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json_path.display()))?;
+    let text = std::fs::read_to_string(&json_path).map_err(|e| format!("{}: {e}", json_path.display()))?;
+    let json: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json_path.display()))?;
     let count = |key: &str| json[key].as_u64().unwrap_or(0) as usize;
     let strings = |key: &str| -> Vec<String> {
         json[key]
             .as_array()
-            .map(|a| {
-                a.iter()
-                    .map(|s| s.as_str().unwrap_or("").to_string())
-                    .collect()
-            })
+            .map(|a| a.iter().map(|s| s.as_str().unwrap_or("").to_string()).collect())
             .unwrap_or_default()
     };
     let mut dump = Dump {
@@ -255,10 +227,8 @@ fn run_dump(
                 dump.analog_samples
             ));
         }
-        let values: Vec<f64> = bytes
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-            .collect();
+        let values: Vec<f64> =
+            bytes.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes"))).collect();
         dump.analog = values[n_points..].to_vec();
         dump.point_data = values;
         dump.point_data.truncate(n_points);
@@ -274,9 +244,7 @@ type DumpResult = (usize, Reader, Result<Dump, String>);
 
 fn read_ours(file: &Path) -> Ours {
     let bytes = std::fs::read(file).map_err(|e| format!("cannot read: {e}"))?;
-    match catch_unwind(AssertUnwindSafe(|| {
-        c3d::read_bytes(&bytes, &ReadOptions::default())
-    })) {
+    match catch_unwind(AssertUnwindSafe(|| c3d::read_bytes(&bytes, &ReadOptions::default()))) {
         Ok(Ok(m)) => Ok(m.take),
         Ok(Err(e)) => Err(e.to_string()),
         Err(panic) => {
@@ -304,11 +272,7 @@ impl Mismatches {
 
 /// `POINT:SCALE` (falls back to -1, float, when absent).
 fn point_scale(take: &MarkerTake) -> f64 {
-    take.parameters
-        .get("POINT", "SCALE")
-        .and_then(|p| p.float())
-        .map(f64::from)
-        .unwrap_or(-1.0)
+    take.parameters.get("POINT", "SCALE").and_then(|p| p.float()).map(f64::from).unwrap_or(-1.0)
 }
 
 fn compare(take: &MarkerTake, dump: &Dump, reader: Reader) -> Mismatches {
@@ -317,67 +281,37 @@ fn compare(take: &MarkerTake, dump: &Dump, reader: Reader) -> Mismatches {
     let frames = take.frame_count();
     if n != dump.points || frames != dump.frames {
         mm.add(Check::Counts, || {
-            format!(
-                "points x frames: ours {n} x {frames}, {} {} x {}",
-                reader.arg(),
-                dump.points,
-                dump.frames
-            )
+            format!("points x frames: ours {n} x {frames}, {} {} x {}", reader.arg(), dump.points, dump.frames)
         });
     }
     let channels = take.analog.channels.len();
-    let samples = if channels == 0 {
-        0
-    } else {
-        take.analog.sample_count
-    };
-    let (py_channels, py_samples) = if dump.analog_channels == 0 {
-        (0, 0)
-    } else {
-        (dump.analog_channels, dump.analog_samples)
-    };
+    let samples = if channels == 0 { 0 } else { take.analog.sample_count };
+    let (py_channels, py_samples) =
+        if dump.analog_channels == 0 { (0, 0) } else { (dump.analog_channels, dump.analog_samples) };
     if channels != py_channels || (channels > 0 && samples != py_samples) {
         mm.add(Check::Counts, || {
-            format!("analog channels x samples: ours {channels} x {samples}, {} {py_channels} x {py_samples}", reader.arg())
+            format!(
+                "analog channels x samples: ours {channels} x {samples}, {} {py_channels} x {py_samples}",
+                reader.arg()
+            )
         });
     }
 
     for (i, (ours, theirs)) in take.labels.iter().zip(&dump.labels).enumerate() {
         if ours != theirs {
-            mm.add(Check::Labels, || {
-                format!(
-                    "point {i} label: ours {ours:?}, {} {theirs:?}",
-                    reader.arg()
-                )
-            });
+            mm.add(Check::Labels, || format!("point {i} label: ours {ours:?}, {} {theirs:?}", reader.arg()));
         }
     }
-    for (i, (ch, theirs)) in take
-        .analog
-        .channels
-        .iter()
-        .zip(&dump.analog_labels)
-        .enumerate()
-    {
+    for (i, (ch, theirs)) in take.analog.channels.iter().zip(&dump.analog_labels).enumerate() {
         if &ch.label != theirs {
-            mm.add(Check::Labels, || {
-                format!(
-                    "analog {i} label: ours {:?}, {} {theirs:?}",
-                    ch.label,
-                    reader.arg()
-                )
-            });
+            mm.add(Check::Labels, || format!("analog {i} label: ours {:?}, {} {theirs:?}", ch.label, reader.arg()));
         }
     }
 
     let scale = point_scale(take);
     let is_float = scale < 0.0;
     let pos_tol = |reference: f64| {
-        if is_float {
-            1e-3f64.max(1e-5 * reference.abs())
-        } else {
-            scale.abs() * 0.51
-        }
+        if is_float { 1e-3f64.max(1e-5 * reference.abs()) } else { scale.abs() * 0.51 }
     };
     let unit = take.source.unit.metres();
     let same_shape = n == dump.points;
@@ -428,10 +362,7 @@ fn compare(take: &MarkerTake, dump: &Dump, reader: Reader) -> Mismatches {
             // ezc3d reports the camera byte times |POINT:SCALE| as the residual.
             let (what, ours_r) = match reader {
                 Reader::PyC3d => ("residual", take.residuals[i] as f64 / unit),
-                Reader::Ezc3d => (
-                    "camera byte * |POINT:SCALE|",
-                    take.camera_masks[i] as f64 * scale.abs(),
-                ),
+                Reader::Ezc3d => ("camera byte * |POINT:SCALE|", take.camera_masks[i] as f64 * scale.abs()),
             };
             let d = (ours_r - row[3]).abs();
             if d.is_nan() || d > 1e-3f64.max(1e-5 * row[3].abs()) {
@@ -482,19 +413,13 @@ enum Outcome {
     /// Both read it and agree (possibly after known differences).
     Agree { known: Vec<&'static Known> },
     /// Both read it and disagree.
-    Mismatch {
-        first: String,
-        known: Vec<&'static Known>,
-    },
+    Mismatch { first: String, known: Vec<&'static Known> },
     /// The Python reader rejects it; we read it.
     TheyReject(String),
     /// Both reject it.
     BothReject(String),
     /// We reject it; the Python reader reads it.
-    WeReject {
-        ours: String,
-        known: Option<&'static Known>,
-    },
+    WeReject { ours: String, known: Option<&'static Known> },
     /// The dump script itself failed.
     DumpFailed(String),
 }
@@ -521,13 +446,8 @@ fn outcome(name: &str, reader: Reader, ours: &Ours, dump: Result<&Dump, &String>
     };
     match (ours, dump.ok) {
         (Ok(_), false) => Outcome::TheyReject(dump.error.clone()),
-        (Err(e), false) => {
-            Outcome::BothReject(format!("ours: {e}; {}: {}", reader.arg(), dump.error))
-        }
-        (Err(e), true) => Outcome::WeReject {
-            ours: e.clone(),
-            known: known(name, reader, Check::Rejected),
-        },
+        (Err(e), false) => Outcome::BothReject(format!("ours: {e}; {}: {}", reader.arg(), dump.error)),
+        (Err(e), true) => Outcome::WeReject { ours: e.clone(), known: known(name, reader, Check::Rejected) },
         (Ok(take), true) => {
             let mut known_hits = Vec::new();
             let mut first = None;
@@ -544,10 +464,7 @@ fn outcome(name: &str, reader: Reader, ours: &Ours, dump: Result<&Dump, &String>
                 }
             }
             match first {
-                Some(first) => Outcome::Mismatch {
-                    first,
-                    known: known_hits,
-                },
+                Some(first) => Outcome::Mismatch { first, known: known_hits },
                 None => Outcome::Agree { known: known_hits },
             }
         }
@@ -566,10 +483,7 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
         }
     };
     if !data.is_dir() {
-        eprintln!(
-            "SKIPPED: C3D cross-check against Python readers: no test data at {}",
-            data.display()
-        );
+        eprintln!("SKIPPED: C3D cross-check against Python readers: no test data at {}", data.display());
         return;
     }
     let script = root.join("tests/python/dump_c3d.py");
@@ -584,20 +498,15 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
     assert!(!files.is_empty(), "no .c3d files in {}", data.display());
     for k in KNOWN {
         assert!(
-            files
-                .iter()
-                .any(|f| f.file_name().is_some_and(|n| n == k.file)),
+            files.iter().any(|f| f.file_name().is_some_and(|n| n == k.file)),
             "KNOWN names a missing file {}",
             k.file
         );
     }
 
     let tmp = tempfile::tempdir().expect("temp dir");
-    let jobs: Mutex<VecDeque<(usize, Reader)>> = Mutex::new(
-        (0..files.len())
-            .flat_map(|i| Reader::ALL.map(|r| (i, r)))
-            .collect(),
-    );
+    let jobs: Mutex<VecDeque<(usize, Reader)>> =
+        Mutex::new((0..files.len()).flat_map(|i| Reader::ALL.map(|r| (i, r))).collect());
     let dumps: Mutex<Vec<DumpResult>> = Mutex::new(Vec::new());
     // Two Python dumps at a time; our own reads run on this thread meanwhile.
     let ours: Vec<Ours> = std::thread::scope(|s| {
@@ -619,23 +528,9 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
     let mut report = String::new();
     let mut failures = Vec::new();
     let mut notes = Vec::new();
-    let width = files
-        .iter()
-        .map(|f| f.file_name().unwrap().len())
-        .max()
-        .unwrap_or(4)
-        .max(4);
-    let _ = writeln!(
-        report,
-        "\nC3D cross-check ({} files; python {})",
-        files.len(),
-        python.display()
-    );
-    let _ = writeln!(
-        report,
-        "{:width$}  {:<18} {:<18} {:<18}",
-        "file", "ours", "ezc3d", "py-c3d"
-    );
+    let width = files.iter().map(|f| f.file_name().unwrap().len()).max().unwrap_or(4).max(4);
+    let _ = writeln!(report, "\nC3D cross-check ({} files; python {})", files.len(), python.display());
+    let _ = writeln!(report, "{:width$}  {:<18} {:<18} {:<18}", "file", "ours", "ezc3d", "py-c3d");
     for (i, file) in files.iter().enumerate() {
         let name = file.file_name().unwrap().to_string_lossy().to_string();
         let ours_cell = match &ours[i] {
@@ -644,10 +539,7 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
         };
         let mut cells = Vec::new();
         for reader in Reader::ALL {
-            let dump = dumps
-                .iter()
-                .find(|(j, r, _)| *j == i && *r == reader)
-                .map(|(_, _, d)| d.as_ref());
+            let dump = dumps.iter().find(|(j, r, _)| *j == i && *r == reader).map(|(_, _, d)| d.as_ref());
             let o = match dump {
                 Some(d) => outcome(&name, reader, &ours[i], d),
                 None => Outcome::DumpFailed("no result".into()),
@@ -656,10 +548,9 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
             let tag = format!("{name} [{}]", reader.arg());
             match &o {
                 Outcome::Mismatch { first, .. } => failures.push(format!("{tag}: {first}")),
-                Outcome::WeReject { ours, known: None } => failures.push(format!(
-                    "{tag}: we reject it ({ours}); {} reads it",
-                    reader.arg()
-                )),
+                Outcome::WeReject { ours, known: None } => {
+                    failures.push(format!("{tag}: we reject it ({ours}); {} reads it", reader.arg()))
+                }
                 Outcome::DumpFailed(e) => failures.push(format!("{tag}: {e}")),
                 Outcome::TheyReject(e) => notes.push(format!("{tag}: it rejects, we read: {e}")),
                 Outcome::BothReject(e) => notes.push(format!("{tag}: both reject: {e}")),
@@ -671,22 +562,13 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
                 _ => Vec::new(),
             };
             for k in hits {
-                notes.push(format!(
-                    "{tag}: known {:?} difference: {}",
-                    k.check, k.reason
-                ));
+                notes.push(format!("{tag}: known {:?} difference: {}", k.check, k.reason));
             }
         }
-        let _ = writeln!(
-            report,
-            "{name:width$}  {ours_cell:<18} {:<18} {:<18}",
-            cells[0], cells[1]
-        );
+        let _ = writeln!(report, "{name:width$}  {ours_cell:<18} {:<18} {:<18}", cells[0], cells[1]);
     }
     for k in KNOWN {
-        let used = notes
-            .iter()
-            .any(|n| n.starts_with(&format!("{} [{}]: known", k.file, k.reader.arg())));
+        let used = notes.iter().any(|n| n.starts_with(&format!("{} [{}]: known", k.file, k.reader.arg())));
         if !used {
             notes.push(format!(
                 "{} [{}]: KNOWN entry no longer needed ({:?}): {}",

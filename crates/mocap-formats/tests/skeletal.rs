@@ -9,9 +9,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 fn shared(sub: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared")
-        .join(sub);
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(sub);
     if dir.is_dir() {
         Some(dir)
     } else {
@@ -38,20 +36,12 @@ fn name(p: &Path) -> String {
 fn acclaim_pairs(dir: &Path) -> Vec<(PathBuf, PathBuf)> {
     vec![
         (dir.join("cmu_11.asf"), dir.join("cmu_11_01.amc")),
-        (
-            dir.join("hdm05_HDM_dg.asf"),
-            dir.join("hdm05_HDM_dg_06-03_03_120.amc"),
-        ),
+        (dir.join("hdm05_HDM_dg.asf"), dir.join("hdm05_HDM_dg_06-03_03_120.amc")),
     ]
 }
 
 fn read_pair(asf: &Path, amc: &Path) -> SkeletalFile {
-    amc::read_amc(
-        &std::fs::read(asf).unwrap(),
-        &std::fs::read(amc).unwrap(),
-        &ReadOptions::default(),
-    )
-    .unwrap()
+    amc::read_amc(&std::fs::read(asf).unwrap(), &std::fs::read(amc).unwrap(), &ReadOptions::default()).unwrap()
 }
 
 /// World positions of every joint and then every end site, by name.
@@ -84,10 +74,7 @@ fn every_test_file_reads_with_the_documented_counts() {
         ("fairmotion_pfnn_hierarchy.bvh", (31, 7, 60, 30.0)),
         ("fairmotion_sinusoidal.bvh", (4, 0, 120, 60.0)),
         ("lafan1resolved_Geno_bind.bvh", (75, 21, 2, 60.0)),
-        (
-            "pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh",
-            (23, 7, 1064, 120.0),
-        ),
+        ("pymo_AV_8Walk_Meredith_HVHA_Rep1.bvh", (23, 7, 1064, 120.0)),
     ]
     .into_iter()
     .collect();
@@ -100,49 +87,26 @@ fn every_test_file_reads_with_the_documented_counts() {
         let s = &f.skeleton;
         s.validate().unwrap();
         assert_eq!(s.len(), joints, "{}", name(path));
-        assert_eq!(
-            s.joints.iter().filter(|j| j.end_site.is_some()).count(),
-            ends,
-            "{}",
-            name(path)
-        );
+        assert_eq!(s.joints.iter().filter(|j| j.end_site.is_some()).count(), ends, "{}", name(path));
         assert_eq!(f.motion.frame_count(), frames, "{}", name(path));
-        assert!(
-            (f.motion.frame_rate - rate).abs() < 1e-3,
-            "{}: {}",
-            name(path),
-            f.motion.frame_rate
-        );
-        assert!(
-            f.warnings
-                .iter()
-                .any(|w| w.message.contains("declares no unit")),
-            "{}",
-            name(path)
-        );
+        assert!((f.motion.frame_rate - rate).abs() < 1e-3, "{}: {}", name(path), f.motion.frame_rate);
+        assert!(f.warnings.iter().any(|w| w.message.contains("declares no unit")), "{}", name(path));
         if name(path).starts_with("bandai") {
             // Six channels on every joint: the position channels drive the translations.
-            let moved = (1..joints)
-                .any(|j| (f.motion.translations[j] - s.joints[j].offset).length() > 1e-4);
+            let moved = (1..joints).any(|j| (f.motion.translations[j] - s.joints[j].offset).length() > 1e-4);
             assert!(moved, "{}", name(path));
         }
     }
     assert_eq!(
-        bvh::read_bytes(
-            &std::fs::read(dir.join("bvh/bvhpython_test_freebvh.bvh")).unwrap(),
-            &ReadOptions::default()
-        )
-        .unwrap()
-        .skeleton
-        .joints[0]
+        bvh::read_bytes(&std::fs::read(dir.join("bvh/bvhpython_test_freebvh.bvh")).unwrap(), &ReadOptions::default())
+            .unwrap()
+            .skeleton
+            .joints[0]
             .name,
         "mixamorig:Hips"
     );
 
-    for ((asf, amc), frames) in acclaim_pairs(&dir.join("asf_amc"))
-        .into_iter()
-        .zip([597, 202])
-    {
+    for ((asf, amc), frames) in acclaim_pairs(&dir.join("asf_amc")).into_iter().zip([597, 202]) {
         let f = read_pair(&asf, &amc);
         f.skeleton.validate().unwrap();
         assert_eq!(f.skeleton.len(), 31, "{}", name(&asf));
@@ -168,12 +132,7 @@ fn mul(a: &M4, b: &M4) -> M4 {
 }
 
 fn translate(t: [f64; 3]) -> M4 {
-    [
-        [1.0, 0.0, 0.0, t[0]],
-        [0.0, 1.0, 0.0, t[1]],
-        [0.0, 0.0, 1.0, t[2]],
-        [0.0, 0.0, 0.0, 1.0],
-    ]
+    [[1.0, 0.0, 0.0, t[0]], [0.0, 1.0, 0.0, t[1]], [0.0, 0.0, 1.0, t[2]], [0.0, 0.0, 0.0, 1.0]]
 }
 
 /// Rotation by `deg` degrees about axis 0 (X), 1 (Y) or 2 (Z).
@@ -204,19 +163,11 @@ fn apply(m: &M4, p: [f64; 3]) -> [f64; 3] {
 
 /// A point of a Y-up file, in file units, in our frame: (x, y, z) -> (x, -z, y) · unit.
 fn y_up_to_ours(p: [f64; 3], unit: f64) -> Vec3 {
-    Vec3::new(
-        (p[0] * unit) as f32,
-        (-p[2] * unit) as f32,
-        (p[1] * unit) as f32,
-    )
+    Vec3::new((p[0] * unit) as f32, (-p[2] * unit) as f32, (p[1] * unit) as f32)
 }
 
 fn assert_close(got: Vec3, want: Vec3, what: &str) {
-    assert!(
-        (got - want).length() < 1e-5,
-        "{what}: got {got}, want {want} ({} m off)",
-        (got - want).length()
-    );
+    assert!((got - want).length() < 1e-5, "{what}: got {got}, want {want} ({} m off)", (got - want).length());
 }
 
 /// World positions (file units) of every joint and end site in every frame, from a
@@ -313,17 +264,15 @@ fn bvh_forward_kinematics_matches_a_reference_in_the_file_frame() {
         assert_eq!(reference.len(), f.motion.frame_count(), "{}", name(&path));
         for (frame, want) in reference.iter().enumerate() {
             let w = f.motion.world_transforms(&f.skeleton, frame);
-            let got =
-                f.skeleton.joints.iter().zip(&w).flat_map(|(j, (r, p))| {
-                    std::iter::once(*p).chain(j.end_site.map(|e| *p + *r * e))
-                });
+            let got = f
+                .skeleton
+                .joints
+                .iter()
+                .zip(&w)
+                .flat_map(|(j, (r, p))| std::iter::once(*p).chain(j.end_site.map(|e| *p + *r * e)));
             let mut n = 0;
             for (g, want) in got.zip(want) {
-                assert_close(
-                    g,
-                    y_up_to_ours(*want, unit),
-                    &format!("{} frame {frame} point {n}", name(&path)),
-                );
+                assert_close(g, y_up_to_ours(*want, unit), &format!("{} frame {frame} point {n}", name(&path)));
                 n += 1;
             }
             assert_eq!(n, want.len());
@@ -338,47 +287,25 @@ fn bvh_write_then_read_keeps_every_world_position() {
     };
     let mut cases: Vec<(String, SkeletalFile)> = files(&dir.join("bvh"), ".bvh")
         .into_iter()
-        .map(|p| {
-            (
-                name(&p),
-                bvh::read_bytes(&std::fs::read(&p).unwrap(), &ReadOptions::default()).unwrap(),
-            )
-        })
+        .map(|p| (name(&p), bvh::read_bytes(&std::fs::read(&p).unwrap(), &ReadOptions::default()).unwrap()))
         .collect();
     for (asf, amc) in acclaim_pairs(&dir.join("asf_amc")) {
         cases.push((name(&amc), read_pair(&asf, &amc)));
     }
     for (file, f) in &cases {
-        for options in [
-            WriteOptions::default(),
-            WriteOptions {
-                unit: Some(LengthUnit::Millimetre),
-                ..Default::default()
-            },
-        ] {
+        for options in
+            [WriteOptions::default(), WriteOptions { unit: Some(LengthUnit::Millimetre), ..Default::default() }]
+        {
             let mut out = Vec::new();
             bvh::write(&f.skeleton, &f.motion, &mut out, &options).unwrap();
             let unit = options.unit.unwrap_or(LengthUnit::Centimetre);
-            let back = bvh::read_bytes(
-                &out,
-                &ReadOptions {
-                    unit: Some(unit),
-                    ..Default::default()
-                },
-            )
-            .unwrap();
+            let back = bvh::read_bytes(&out, &ReadOptions { unit: Some(unit), ..Default::default() }).unwrap();
             assert!(back.warnings.is_empty(), "{file}: {:?}", back.warnings);
             assert_eq!(back.motion.frame_count(), f.motion.frame_count(), "{file}");
-            assert!(
-                (back.motion.frame_rate / f.motion.frame_rate - 1.0).abs() < 1e-12,
-                "{file}"
-            );
+            assert!((back.motion.frame_rate / f.motion.frame_rate - 1.0).abs() < 1e-12, "{file}");
             assert_eq!(back.skeleton.len(), f.skeleton.len());
             for frame in 0..f.motion.frame_count() {
-                let (a, b) = (
-                    world(&f.skeleton, &f.motion, frame),
-                    world(&back.skeleton, &back.motion, frame),
-                );
+                let (a, b) = (world(&f.skeleton, &f.motion, frame), world(&back.skeleton, &back.motion, frame));
                 assert_eq!(a.len(), b.len(), "{file}");
                 for (k, p) in &a {
                     assert_close(b[k], *p, &format!("{file} ({unit}) frame {frame} {k}"));
@@ -399,8 +326,7 @@ fn reference_asf(text: &str) -> RefAsf {
     let mut bones = HashMap::new();
     let mut children: HashMap<String, Vec<String>> = HashMap::new();
     let mut section = "";
-    let (mut name, mut dir, mut len, mut c, mut dofs) =
-        (String::new(), [0.0; 3], 0.0, translate([0.0; 3]), vec![]);
+    let (mut name, mut dir, mut len, mut c, mut dofs) = (String::new(), [0.0; 3], 0.0, translate([0.0; 3]), vec![]);
     for line in text.lines() {
         let t: Vec<&str> = line.split_whitespace().collect();
         let Some(&key) = t.first() else { continue };
@@ -417,24 +343,15 @@ fn reference_asf(text: &str) -> RefAsf {
             (":bonedata", "length") => len = num(1),
             (":bonedata", "axis") => {
                 assert_eq!(t[4], "XYZ");
-                c = mul(
-                    &rotate(2, num(3)),
-                    &mul(&rotate(1, num(2)), &rotate(0, num(1))),
-                );
+                c = mul(&rotate(2, num(3)), &mul(&rotate(1, num(2)), &rotate(0, num(1))));
             }
             (":bonedata", "dof") => dofs = t[1..].iter().map(|s| s.to_string()).collect(),
             (":bonedata", "end") => {
-                bones.insert(
-                    std::mem::take(&mut name),
-                    (c, dir.map(|d| d * len), std::mem::take(&mut dofs)),
-                );
+                bones.insert(std::mem::take(&mut name), (c, dir.map(|d| d * len), std::mem::take(&mut dofs)));
             }
             (":hierarchy", "begin" | "end") => {}
             (":hierarchy", parent) => {
-                children.insert(
-                    parent.into(),
-                    t[1..].iter().map(|s| s.to_string()).collect(),
-                );
+                children.insert(parent.into(), t[1..].iter().map(|s| s.to_string()).collect());
             }
             _ => {}
         }
@@ -445,23 +362,15 @@ fn reference_asf(text: &str) -> RefAsf {
 /// Acclaim forward kinematics in each bone's local frame, as CMU's viewer draws it:
 /// F_child = F_parent · T(l·C_parent⁻¹·d of the parent) · C_parent⁻¹ · C_child · Rz·Ry·Rx,
 /// F_root = T(root position) · Rz·Ry·Rx. Returns name -> (start, end) in file units.
-fn reference_acclaim_fk(
-    asf: &RefAsf,
-    values: &HashMap<String, Vec<f64>>,
-) -> HashMap<String, ([f64; 3], [f64; 3])> {
+fn reference_acclaim_fk(asf: &RefAsf, values: &HashMap<String, Vec<f64>>) -> HashMap<String, ([f64; 3], [f64; 3])> {
     let root = &values["root"];
     let m = |rx: f64, ry: f64, rz: f64| mul(&rotate(2, rz), &mul(&rotate(1, ry), &rotate(0, rx)));
-    let f_root = mul(
-        &translate([root[0], root[1], root[2]]),
-        &m(root[3], root[4], root[5]),
-    );
+    let f_root = mul(&translate([root[0], root[1], root[2]]), &m(root[3], root[4], root[5]));
     let mut out = HashMap::new();
     let identity = translate([0.0; 3]);
     // (bone, parent frame, parent C, parent bone vector in its local frame)
-    let mut todo: Vec<(String, M4, M4, [f64; 3])> = asf.children["root"]
-        .iter()
-        .map(|c| (c.clone(), f_root, identity, [0.0; 3]))
-        .collect();
+    let mut todo: Vec<(String, M4, M4, [f64; 3])> =
+        asf.children["root"].iter().map(|c| (c.clone(), f_root, identity, [0.0; 3])).collect();
     while let Some((bone, f_parent, c_parent, v_parent)) = todo.pop() {
         let (c, vector, dofs) = &asf.bones[&bone];
         let mut angles = [0.0; 3];
@@ -470,10 +379,7 @@ fn reference_acclaim_fk(
         }
         let c_parent_inv = transpose_rotation(&c_parent);
         let f = mul(
-            &mul(
-                &mul(&f_parent, &translate(v_parent)),
-                &mul(&c_parent_inv, c),
-            ),
+            &mul(&mul(&f_parent, &translate(v_parent)), &mul(&c_parent_inv, c)),
             &m(angles[0], angles[1], angles[2]),
         );
         let c_inv = transpose_rotation(c);
@@ -508,18 +414,11 @@ fn acclaim_forward_kinematics_matches_a_reference() {
             }
         }
         assert_eq!(frames.len(), f.motion.frame_count());
-        let picks: Vec<usize> = (0..frames.len())
-            .step_by(37)
-            .chain([frames.len() - 1])
-            .collect();
+        let picks: Vec<usize> = (0..frames.len()).step_by(37).chain([frames.len() - 1]).collect();
         for frame in picks {
             let want = reference_acclaim_fk(&asf, &frames[frame]);
             let w = f.motion.world_transforms(&f.skeleton, frame);
-            assert_close(
-                w[0].1,
-                y_up_to_ours(frames[frame]["root"][..3].try_into().unwrap(), unit),
-                "root",
-            );
+            assert_close(w[0].1, y_up_to_ours(frames[frame]["root"][..3].try_into().unwrap(), unit), "root");
             for (j, (r, p)) in f.skeleton.joints.iter().zip(&w).skip(1) {
                 let (start, end) = want[&j.name];
                 let what = format!("{} frame {frame} {}", name(&amc_path), j.name);
@@ -562,11 +461,7 @@ fn hostile_inputs(bytes: &[u8], seed: u64, read: &dyn Fn(&[u8])) -> Vec<String> 
     for _ in 0..100 {
         let mut m = bytes.to_vec();
         let at = rng.below(m.len().max(1));
-        let b = if rng.below(2) == 0 {
-            interesting[rng.below(interesting.len())]
-        } else {
-            rng.below(256) as u8
-        };
+        let b = if rng.below(2) == 0 { interesting[rng.below(interesting.len())] } else { rng.below(256) as u8 };
         match rng.below(3) {
             0 if !m.is_empty() => m[at] = b,
             1 => m.insert(at.min(m.len()), b),
@@ -594,10 +489,7 @@ fn no_prefix_or_mutation_panics() {
         assert!(panics.is_empty(), "{}: {panics:?}", name(path));
     }
     for (seed, (asf_path, amc_path)) in acclaim_pairs(&dir.join("asf_amc")).iter().enumerate() {
-        let (asf, amc) = (
-            std::fs::read(asf_path).unwrap(),
-            std::fs::read(amc_path).unwrap(),
-        );
+        let (asf, amc) = (std::fs::read(asf_path).unwrap(), std::fs::read(amc_path).unwrap());
         let panics = hostile_inputs(&asf, 100 + seed as u64, &|b| {
             let _ = amc::read_amc(b, &amc, &options);
             let _ = amc::read_asf(b, &options);
@@ -630,17 +522,9 @@ fn gzip_corpus_files_read_through_the_path_api() {
     let options = ReadOptions::default();
     for sub in ["cmu_daz", "cmu_daz_acrnn"] {
         for path in files(&dir.join(sub), ".bvh.gz").iter().take(3) {
-            let f = mocap_formats::read_skeletal(path, &options)
-                .unwrap_or_else(|e| panic!("{}: {e}", name(path)));
+            let f = mocap_formats::read_skeletal(path, &options).unwrap_or_else(|e| panic!("{}: {e}", name(path)));
             assert_eq!(f.skeleton.len(), 43, "{}", name(path));
-            assert_eq!(
-                f.skeleton
-                    .joints
-                    .iter()
-                    .filter(|j| j.end_site.is_some())
-                    .count(),
-                14
-            );
+            assert_eq!(f.skeleton.joints.iter().filter(|j| j.end_site.is_some()).count(), 14);
             assert_eq!(f.source.unit, LengthUnit::Centimetre, "{}", name(path));
             let plain = name(path).trim_end_matches(".gz").to_string();
             assert_eq!(f.motion.frame_count(), frames[&plain], "{plain}");
@@ -649,19 +533,10 @@ fn gzip_corpus_files_read_through_the_path_api() {
     let cuts = dir.join("hdm05_cuts");
     let testdata_dg = dir.join("../testdata/asf_amc/hdm05_HDM_dg.asf");
     for actor in ["bd", "dg", "tr"] {
-        let asf = if actor == "dg" {
-            testdata_dg.clone()
-        } else {
-            cuts.join(format!("HDM_{actor}.asf.gz"))
-        };
+        let asf = if actor == "dg" { testdata_dg.clone() } else { cuts.join(format!("HDM_{actor}.asf.gz")) };
         let amcs = files(&cuts, ".amc.gz");
-        for amc in amcs
-            .iter()
-            .filter(|p| name(p).starts_with(&format!("HDM_{actor}_")))
-            .take(2)
-        {
-            let f = mocap_formats::read_amc(amc, &asf, &options)
-                .unwrap_or_else(|e| panic!("{}: {e}", name(amc)));
+        for amc in amcs.iter().filter(|p| name(p).starts_with(&format!("HDM_{actor}_"))).take(2) {
+            let f = mocap_formats::read_amc(amc, &asf, &options).unwrap_or_else(|e| panic!("{}: {e}", name(amc)));
             assert_eq!(f.skeleton.len(), 31);
             let plain = name(amc).trim_end_matches(".gz").to_string();
             assert_eq!(f.motion.frame_count(), frames[&plain], "{plain}");
@@ -682,33 +557,18 @@ fn write_skeletal_writes_plain_and_gzip_bvh() {
     let Some(dir) = shared("testdata/bvh") else {
         return;
     };
-    let f = mocap_formats::read_skeletal(
-        &dir.join("fairmotion_sinusoidal.bvh"),
-        &ReadOptions::default(),
-    )
-    .unwrap();
+    let f = mocap_formats::read_skeletal(&dir.join("fairmotion_sinusoidal.bvh"), &ReadOptions::default()).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     for file in ["out.bvh", "out.bvh.gz"] {
         let path = tmp.path().join(file);
-        mocap_formats::write_skeletal(&f.skeleton, &f.motion, &path, &WriteOptions::default())
-            .unwrap();
-        let back = mocap_formats::read_skeletal(
-            &path,
-            &ReadOptions {
-                unit: f.source.unit.into(),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        mocap_formats::write_skeletal(&f.skeleton, &f.motion, &path, &WriteOptions::default()).unwrap();
+        let back =
+            mocap_formats::read_skeletal(&path, &ReadOptions { unit: f.source.unit.into(), ..Default::default() })
+                .unwrap();
         assert_eq!(back.motion.frame_count(), f.motion.frame_count());
         assert_eq!(back.skeleton.len(), f.skeleton.len());
     }
-    let e = mocap_formats::write_skeletal(
-        &f.skeleton,
-        &f.motion,
-        &tmp.path().join("x.trc"),
-        &WriteOptions::default(),
-    );
+    let e = mocap_formats::write_skeletal(&f.skeleton, &f.motion, &tmp.path().join("x.trc"), &WriteOptions::default());
     assert!(matches!(e, Err(mocap_formats::Error::Unsupported { .. })));
 }
 
@@ -723,8 +583,7 @@ fn whole_corpus_reads() {
     let mut count = 0;
     for sub in ["cmu_daz", "cmu_daz_acrnn"] {
         for path in files(&dir.join(sub), ".bvh.gz") {
-            let f = mocap_formats::read_skeletal(&path, &options)
-                .unwrap_or_else(|e| panic!("{}: {e}", name(&path)));
+            let f = mocap_formats::read_skeletal(&path, &options).unwrap_or_else(|e| panic!("{}: {e}", name(&path)));
             let plain = name(&path).trim_end_matches(".gz").to_string();
             assert_eq!(f.motion.frame_count(), frames[&plain], "{plain}");
             count += 1;
@@ -742,8 +601,7 @@ fn whole_corpus_reads() {
             "dg" => dir.join("../testdata/asf_amc/hdm05_HDM_dg.asf"),
             _ => cuts.join(format!("HDM_{actor}.asf.gz")),
         };
-        let f = mocap_formats::read_amc(&amc, &asf, &options)
-            .unwrap_or_else(|e| panic!("{}: {e}", name(&amc)));
+        let f = mocap_formats::read_amc(&amc, &asf, &options).unwrap_or_else(|e| panic!("{}: {e}", name(&amc)));
         let plain = name(&amc).trim_end_matches(".gz").to_string();
         assert_eq!(f.motion.frame_count(), frames[&plain], "{plain}");
         count += 1;
@@ -759,11 +617,7 @@ fn bvh_parse_speed() {
     let Some(dir) = shared("motions") else { return };
     let mut all: Vec<PathBuf> = files(&dir.join("cmu_daz"), ".bvh.gz");
     all.extend(files(&dir.join("cmu_daz_acrnn"), ".bvh.gz"));
-    let gz = all
-        .iter()
-        .map(|p| std::fs::read(p).unwrap())
-        .max_by_key(Vec::len)
-        .unwrap();
+    let gz = all.iter().map(|p| std::fs::read(p).unwrap()).max_by_key(Vec::len).unwrap();
     let mut bytes = vec![];
     std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&gz[..]), &mut bytes).unwrap();
     let motion_at = bytes.windows(6).position(|w| w == b"MOTION").unwrap();

@@ -238,7 +238,8 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
     if channels > 0 && layout.analog_per_frame() != header.analog_per_frame as usize {
         // The data layout hangs on this: believe whichever the file's size supports.
         let by_header = header.analog_per_frame as usize;
-        let fits = |apf: usize| frames.saturating_mul((points * 4 + apf) * layout.word()) <= len.saturating_sub(data_offset);
+        let fits =
+            |apf: usize| frames.saturating_mul((points * 4 + apf) * layout.word()) <= len.saturating_sub(data_offset);
         if !fits(layout.analog_per_frame()) && fits(by_header) && by_header.is_multiple_of(channels) {
             w.push(4, format!("ANALOG parameters give {} analog values per frame but only the header's {by_header} fit the file; using the header", layout.analog_per_frame()));
             layout.samples_per_frame = by_header / channels;
