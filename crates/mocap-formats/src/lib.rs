@@ -320,7 +320,8 @@ impl FileBytes {
             // SAFETY: the map is read-only and dropped before this call returns; a file
             // truncated meanwhile by another process would fault, as with any mmap reader
             // (ripgrep makes the same trade).
-            if let Ok(map) = unsafe { memmap2::Mmap::map(&file) } {
+            // Populated up front: one kernel call instead of a page fault per 4 KiB.
+            if let Ok(map) = unsafe { memmap2::MmapOptions::new().populate().map(&file) } {
                 return Ok(FileBytes::Mapped(map));
             }
         }
