@@ -3,7 +3,8 @@ Synthetic training data for the solver, made from real motions: the `body24` tem
 rig and the retargeting of source skeletons onto it ([`rig`], [`retarget`]), marker sets
 skinned to the rig by linear blend skinning ([`markerset`]), per-subject body and suit
 variation, the corruption real optical data suffers ([`corruption`], with gap lengths
-measured from real takes in [`gaps`]), and compact training shards ([`shard`]).
+measured from real takes in [`gaps`]), compact training shards ([`shard`]), and the
+generator that makes whole data sets of them from a motion library ([`generate`]).
 
 It depends on `mocap-core` only: callers (the `mocap synth` command) read motion files
 with `mocap-formats` and hand the skeletons and motions in, so the solver can read shards
@@ -13,6 +14,7 @@ without pulling in file formats. Conventions are the core's: metres, Z up, secon
 
 pub mod corruption;
 pub mod gaps;
+pub mod generate;
 pub mod markerset;
 pub mod retarget;
 pub mod rig;

@@ -1,0 +1,399 @@
+//! The template rig, retargeting and marker sets on real files from `../shared/`
+//! (skipped, with a note, where that folder is absent).
+
+use glam::{Mat4, Quat, Vec3};
+use mocap_core::{MarkerTake, Motion, Skeleton};
+use mocap_formats::{ReadOptions, read_amc, read_markers, read_skeletal};
+use mocap_synth::markerset::{
+    CalibrationOptions, FitReport, Influence, Marker, MarkerSet, WorldFrame, calibrate, evaluate,
+};
+use mocap_synth::retarget::{mirror, retarget};
+use mocap_synth::rig::{BodyPart, END_SITE, JointMap, Rig};
+use std::path::{Path, PathBuf};
+
+fn shared(rel: &str) -> Option<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(rel);
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("SKIPPED: {} is absent", p.display());
+        None
+    }
+}
+
+fn daz(take: &str) -> Option<(Skeleton, Motion)> {
+    let f = read_skeletal(&shared(&format!("motions/cmu_daz/{take}.bvh.gz"))?, &ReadOptions::default()).unwrap();
+    Some((f.skeleton, f.motion))
+}
+
+fn acclaim(amc: &str, asf: &str) -> Option<(Skeleton, Motion)> {
+    let f = read_amc(&shared(amc)?, &shared(asf)?, &ReadOptions::default()).unwrap();
+    Some((f.skeleton, f.motion))
+}
+
+/// The HDM05 take with both markers and solved skeleton: the AMC on body24, and the C3D.
+fn hdm05_pair() -> Option<(Skeleton, Motion, MarkerTake)> {
+    // AMC frame 1 is C3D frame 2925, the C3D's first (SOURCES.md): index 0 for both.
+    let (s, m) = acclaim("testdata/asf_amc/hdm05_HDM_dg_06-03_03_120.amc", "testdata/asf_amc/hdm05_HDM_dg.asf")?;
+    let (skeleton, motion) = retarget(&s, &m, &JointMap::acclaim(), &Rig::body24()).unwrap();
+    let take = read_markers(&shared("testdata/c3d/hdm05_HDM_dg_06-03_03_120.c3d")?, &ReadOptions::default()).unwrap();
+    Some((skeleton, motion, take.take))
+}
+
+/// Where the map puts each rig joint on the source, computed from the map's entries
+/// independently of the retargeting code.
+fn mapped_points(source: &Skeleton, motion: &Motion, map: &JointMap, rig: &Rig, frame: usize) -> Vec<Vec3> {
+    let world = motion.world_transforms(source, frame);
+    let rest = source.rest_positions();
+    rig.joints()
+        .iter()
+        .map(|j| {
+            let e = map.entries.iter().find(|e| e.target == j.name).unwrap();
+            let s = source.index(&e.source).unwrap();
+            let local = match &e.toward {
+                None => Vec3::ZERO,
+                Some((to, f)) if to == END_SITE => source.joints[s].end_site.unwrap() * *f,
+                Some((to, f)) => (rest[source.index(to).unwrap()] - rest[s]) * *f,
+            };
+            world[s].1 + world[s].0 * local
+        })
+        .collect()
+}
+
+/// Retargets and checks, at every frame: FK of the result puts every rig joint within
+/// 1 mm of its source point, and its world orientation differs from its orientation
+/// source's by a constant rotation (the rest alignment), within 0.5° (a joint whose child
+/// the source does not carry quite rigidly is swung onto it). Returns the largest
+/// position error in metres and the largest orientation change in degrees.
+fn check_retarget(source: &Skeleton, motion: &Motion, map: &JointMap) -> (f32, f32) {
+    let rig = Rig::body24();
+    let (skeleton, out) = retarget(source, motion, map, &rig).unwrap();
+    assert!(rig.matches(&skeleton));
+    assert_eq!(out.frame_count(), motion.frame_count());
+    let orientation: Vec<usize> = rig
+        .joints()
+        .iter()
+        .map(|j| {
+            let e = map.entries.iter().find(|e| e.target == j.name).unwrap();
+            source.index(e.orientation.as_deref().unwrap_or(&e.source)).unwrap()
+        })
+        .collect();
+    let mut worst = 0.0f32;
+    let mut turned = 0.0f32;
+    let mut align: Vec<Quat> = Vec::new();
+    for f in 0..motion.frame_count() {
+        let want = mapped_points(source, motion, map, &rig, f);
+        let got = out.world_transforms(&skeleton, f);
+        let src = motion.world_transforms(source, f);
+        for j in 0..rig.joints().len() {
+            let e = (got[j].1 - want[j]).length();
+            worst = worst.max(e);
+            assert!(e < 1e-3, "{}: frame {f}, {} off by {e} m", map.name, rig.joints()[j].name);
+            let a = src[orientation[j]].0.inverse() * got[j].0;
+            if f == 0 {
+                align.push(a);
+            } else {
+                // 2 asin |xyz| of the difference: exact near zero, where acos of a dot is not.
+                let d = a * align[j].inverse();
+                let angle = 2.0 * d.xyz().length().min(1.0).asin().to_degrees();
+                turned = turned.max(angle);
+                assert!(
+                    angle < 0.5,
+                    "{}: frame {f}, {} turned {angle}° off its source",
+                    map.name,
+                    rig.joints()[j].name
+                );
+            }
+        }
+    }
+    // The output rest pose is the rig's: every bone along the rig's direction.
+    for (o, r) in skeleton.joints.iter().zip(rig.joints()).skip(1) {
+        let single = rig.joints().iter().filter(|c| c.parent == r.parent).count() == 1;
+        if single && o.offset.length() > 1e-4 {
+            let angle = o.offset.cross(r.offset).length().atan2(o.offset.dot(r.offset)).to_degrees();
+            assert!(angle < 0.01, "{}: {} rests {angle}° off the rig", map.name, r.name);
+        }
+    }
+    (worst, turned)
+}
+
+#[test]
+fn body24_has_the_issue_joints_in_order() {
+    let rig = Rig::body24();
+    let names: Vec<&str> = rig.joints().iter().map(|j| j.name.as_str()).collect();
+    let expected = "pelvis left_hip right_hip spine1 left_knee right_knee spine2 left_ankle right_ankle spine3 \
+        left_foot right_foot neck left_collar right_collar head left_shoulder right_shoulder left_elbow right_elbow \
+        left_wrist right_wrist left_hand right_hand";
+    assert_eq!(names, expected.split_whitespace().collect::<Vec<_>>());
+    assert_eq!(rig.joints()[rig.index("left_collar").unwrap()].part, BodyPart::Shoulder);
+    assert_eq!(rig.joints()[rig.index("neck").unwrap()].part, BodyPart::Head);
+}
+
+#[test]
+fn retarget_keeps_cmu_daz_joints_within_a_millimetre() {
+    for take in ["02_01", "05_02", "13_01"] {
+        let Some((s, m)) = daz(take) else { return };
+        let (worst, turned) = check_retarget(&s, &m, &JointMap::cmu_daz());
+        eprintln!(
+            "cmu_daz {take}: {} frames, largest joint position error {:.4} mm, orientation change {turned:.3}°",
+            m.frame_count(),
+            worst * 1e3
+        );
+    }
+}
+
+#[test]
+fn retarget_keeps_hdm05_joints_within_a_millimetre() {
+    let takes = [
+        ("motions/hdm05_cuts/HDM_dg_kickLFront1Reps_013_120.amc.gz", "testdata/asf_amc/hdm05_HDM_dg.asf"),
+        ("motions/hdm05_cuts/HDM_bd_rotateArmsBothBackward1Reps_001_120.amc.gz", "motions/hdm05_cuts/HDM_bd.asf.gz"),
+        ("testdata/asf_amc/hdm05_HDM_dg_06-03_03_120.amc", "testdata/asf_amc/hdm05_HDM_dg.asf"),
+    ];
+    for (amc, asf) in takes {
+        let Some((s, m)) = acclaim(amc, asf) else { return };
+        let (worst, turned) = check_retarget(&s, &m, &JointMap::acclaim());
+        eprintln!(
+            "acclaim {amc}: {} frames, largest joint position error {:.4} mm, orientation change {turned:.3}°",
+            m.frame_count(),
+            worst * 1e3
+        );
+    }
+}
+
+#[test]
+fn mirroring_reflects_and_undoes_itself() {
+    let Some((s, m)) = daz("02_01") else { return };
+    let rig = Rig::body24();
+    let (skeleton, motion) = retarget(&s, &m, &JointMap::cmu_daz(), &rig).unwrap();
+    let (ms, mm) = mirror(&skeleton, &motion, &rig).unwrap();
+    let (back_s, back_m) = mirror(&ms, &mm, &rig).unwrap();
+    assert_eq!(back_s, skeleton);
+    assert_eq!(back_m, motion);
+    let x = Vec3::new(-1.0, 1.0, 1.0);
+    for f in (0..motion.frame_count()).step_by(7) {
+        let p = motion.world_transforms(&skeleton, f);
+        // Plain FK of the mirrored skeleton and rotations (the translations beyond the
+        // root being its offsets), as a shard stores them.
+        let q = mm.world_transforms(&ms, f);
+        let r = glam::Mat3::from_diagonal(x);
+        for (j, (rotation, position)) in q.iter().enumerate() {
+            let k = rig.mirror_of(j);
+            assert!((*position - p[k].1 * x).length() < 1e-5, "frame {f} joint {j}");
+            // A reflected frame: the rotation conjugated by the reflection.
+            let want = r * glam::Mat3::from_quat(p[k].0) * r;
+            let got = glam::Mat3::from_quat(*rotation);
+            assert!((want - got).to_cols_array().iter().all(|d| d.abs() < 1e-5), "frame {f} joint {j}");
+        }
+        assert!(ms.joints.iter().zip(mm.frame_translations(f)).skip(1).all(|(j, t)| j.offset == *t));
+    }
+}
+
+/// FK and LBS with 4x4 matrices, written apart from the library's quaternion code.
+fn markers_by_matrices(set: &MarkerSet, skeleton: &Skeleton, motion: &Motion, frame: usize) -> Vec<Vec3> {
+    let mut world: Vec<Mat4> = Vec::new();
+    for (j, joint) in skeleton.joints.iter().enumerate() {
+        let i = frame * motion.joint_count + j;
+        let local = Mat4::from_translation(motion.translations[i]) * Mat4::from_quat(motion.rotations[i]);
+        world.push(joint.parent.map_or(local, |p| world[p] * local));
+    }
+    set.markers
+        .iter()
+        .map(|m| m.influences.iter().map(|i| i.weight * world[i.joint].transform_point3(i.offset)).sum())
+        .collect()
+}
+
+#[test]
+fn skinning_agrees_with_matrices() {
+    let rig = Rig::body24();
+    let mut set = MarkerSet::cmu41();
+    // Add markers skinned to two, three and four joints.
+    let joint = |n: &str| rig.index(n).unwrap();
+    let inf =
+        |n: &str, weight: f32, offset: [f32; 3]| Influence { joint: joint(n), weight, offset: Vec3::from(offset) };
+    set.markers.push(Marker {
+        name: "X4".into(),
+        part: BodyPart::Arm,
+        influences: vec![
+            inf("left_elbow", 0.4, [0.05, 0.02, 0.03]),
+            inf("left_shoulder", 0.3, [0.3, 0.02, 0.03]),
+            inf("left_wrist", 0.2, [-0.2, 0.0, 0.04]),
+            inf("spine3", 0.1, [0.5, 0.0, 0.2]),
+        ],
+    });
+    set.markers.push(Marker {
+        name: "X2".into(),
+        part: BodyPart::Thigh,
+        influences: vec![inf("right_knee", 0.5, [0.0, -0.05, 0.0]), inf("right_hip", 0.5, [0.0, -0.05, -0.4])],
+    });
+    set.validate(&rig).unwrap();
+    let (skeleton, motion) = match daz("02_01") {
+        Some((s, m)) => retarget(&s, &m, &JointMap::cmu_daz(), &rig).unwrap(),
+        None => {
+            // No shared data: a made-up motion of the rig.
+            let s = rig.skeleton();
+            let mut m = Motion::rest(&s, 30.0, 5);
+            for (i, q) in m.rotations.iter_mut().enumerate() {
+                *q = Quat::from_euler(glam::EulerRot::XYZ, (i as f32).sin(), (i as f32 * 0.3).cos(), 0.2);
+            }
+            (s, m)
+        }
+    };
+    let batch = set.markers_for_motion(&skeleton, &motion);
+    let n = set.markers.len();
+    for f in 0..motion.frame_count() {
+        let want = markers_by_matrices(&set, &skeleton, &motion, f);
+        let one = set.markers_world(&motion.world_transforms(&skeleton, f));
+        for i in 0..n {
+            assert!((one[i] - want[i]).length() < 1e-5, "frame {f} marker {}", set.markers[i].name);
+            assert_eq!(batch[f * n + i], one[i]);
+        }
+    }
+}
+
+/// The HDM05 pair's alignment: same frame index, Vicon's axis permutation.
+fn hdm05_options() -> CalibrationOptions {
+    CalibrationOptions { world: WorldFrame::hdm05(), ..CalibrationOptions::default() }
+}
+
+fn print_report(what: &str, report: &FitReport) {
+    let (axis, angle) = report.world.0.to_axis_angle();
+    eprintln!(
+        "{what}: mean RMS {:.1} mm; take -> skeleton world: {:.2}° about {axis:.3}, then {:.4}",
+        report.mean_rms() * 1e3,
+        angle.to_degrees(),
+        report.world.1
+    );
+    for m in &report.markers {
+        eprintln!("  {:5} {:4} frames  RMS {:5.1} mm  max {:5.1} mm", m.name, m.frames, m.rms * 1e3, m.max * 1e3);
+    }
+}
+
+/// The shipped cmu41 set against the take it was calibrated on (see cmu41_fit.md for the
+/// numbers; these bounds leave a little room over them).
+#[test]
+fn cmu41_reproduces_the_hdm05_markers() {
+    let Some((skeleton, motion, take)) = hdm05_pair() else { return };
+    let set = MarkerSet::cmu41();
+    let report = evaluate(&set, &skeleton, &motion, &take, &hdm05_options()).unwrap();
+    print_report("cmu41 on HDM_dg_06-03_03_120", &report);
+    assert!(report.mean_rms() < 0.015, "mean RMS {} m", report.mean_rms());
+    for m in &report.markers {
+        assert_eq!(m.frames, 202, "{}", m.name);
+        assert!(m.rms < 0.03, "{}: RMS {} m", m.name, m.rms);
+    }
+    // The SOURCES.md frame alignment (AMC frame 1 = C3D frame 2925, its first) is the
+    // best one: shifting the take either way fits worse.
+    for shift in [-2i64, -1, 1, 2] {
+        let options = CalibrationOptions { frame_offset: shift, ..hdm05_options() };
+        let shifted = evaluate(&set, &skeleton, &motion, &take, &options).unwrap();
+        assert!(shifted.mean_rms() > report.mean_rms(), "shift {shift}: {} m", shifted.mean_rms());
+    }
+}
+
+#[test]
+fn calibration_fits_half_a_take_and_holds_on_the_other_half() {
+    let Some((skeleton, motion, take)) = hdm05_pair() else { return };
+    let rig = Rig::body24();
+    let first = CalibrationOptions { frames: Some(0..101), ..hdm05_options() };
+    let (set, fit) = calibrate(&MarkerSet::cmu41(), &rig, &skeleton, &motion, &take, &first).unwrap();
+    print_report("calibrated on frames 0..101", &fit);
+    let second = CalibrationOptions { frames: Some(101..202), ..hdm05_options() };
+    let held = evaluate(&set, &skeleton, &motion, &take, &second).unwrap();
+    print_report("evaluated on frames 101..202", &held);
+    assert!(fit.mean_rms() < 0.015, "{}", fit.mean_rms());
+    assert!(held.mean_rms() < 0.02, "{}", held.mean_rms());
+}
+
+/// Rewrites `assets/markersets/cmu41.json` and `cmu41_fit.md` from the HDM05 pair:
+/// `cargo test --workspace --test rig -- --ignored regenerate_cmu41`.
+#[test]
+#[ignore = "rewrites the shipped marker set"]
+fn regenerate_cmu41() {
+    let Some((skeleton, motion, take)) = hdm05_pair() else { return };
+    let rig = Rig::body24();
+    let mut template = MarkerSet::cmu41();
+    template.description = "The 41-marker Vicon layout of CMU and HDM05, on body24. Calibrated from HDM05 \
+        HDM_dg_06-03_03_120 (C3D + ASF/AMC retargeted with the acclaim map); fit errors in cmu41_fit.md."
+        .into();
+    let calibrate_with =
+        |options: &CalibrationOptions| calibrate(&template, &rig, &skeleton, &motion, &take, options).unwrap();
+    let (set, fit) = calibrate_with(&hdm05_options());
+    print_report("calibrated", &fit);
+    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/markersets");
+    std::fs::write(assets.join("cmu41.json"), set.to_json(&rig)).unwrap();
+
+    let (first, _) = calibrate_with(&CalibrationOptions { frames: Some(0..101), ..hdm05_options() });
+    let held =
+        evaluate(&first, &skeleton, &motion, &take, &CalibrationOptions { frames: Some(101..202), ..hdm05_options() })
+            .unwrap();
+    let (_, single) = calibrate_with(&CalibrationOptions { blend: false, ..hdm05_options() });
+    let (_, fitted) = calibrate_with(&CalibrationOptions { world: WorldFrame::Fit, ..hdm05_options() });
+    let shifts: Vec<String> = (-3i64..=3)
+        .map(|shift| {
+            let (_, r) = calibrate_with(&CalibrationOptions { frame_offset: shift, blend: false, ..hdm05_options() });
+            format!("| {shift:+} | {:.1} |", r.mean_rms() * 1e3)
+        })
+        .collect();
+    let (axis, angle) = fitted.world.0.to_axis_angle();
+    // As a turn of at most 180°, and its distance from the permutation (2 asin |xyz|).
+    let (axis, angle) =
+        if angle > std::f32::consts::PI { (-axis, std::f32::consts::TAU - angle) } else { (axis, angle) };
+    let turn = 2.0 * (fitted.world.0 * Quat::from_rotation_z(std::f32::consts::FRAC_PI_2)).xyz().length().asin();
+    let mut md = String::new();
+    md.push_str("# cmu41 calibration fit\n\n");
+    md.push_str(
+        "Written by `cargo test --workspace --test rig -- --ignored regenerate_cmu41` (crates/mocap-synth/tests/rig.rs).\n\n\
+        Data: HDM05 `HDM_dg_06-03_03_120` from `shared/testdata/` (a walk of about 3 m): the C3D markers (`Daniel:` \
+        labels, 202 frames at 120 Hz) and the Vicon solve `hdm05_HDM_dg.asf` + `.amc`, retargeted onto body24 with \
+        `assets/maps/acclaim.json`.\n\n\
+        Frames: AMC frame 1 is C3D frame 2925, the file's first (SOURCES.md). Shifting the take against the motion fits \
+        worse (single-joint fits, mean RMS):\n\n| take shift (frames) | mean RMS (mm) |\n|---|---|\n",
+    );
+    md.push_str(&shifts.join("\n"));
+    md.push_str(&format!(
+        "\n\nWorld frames: Vicon wrote the ASF/AMC with the lab axes permuted cyclically (file x, y, z = lab Y, Z, X), \
+        so after the ASF reader's Y-up conversion the C3D maps onto the skeleton by a -90° turn about Z and no \
+        translation (`WorldFrame::hdm05`); the calibration uses that. Fitting the transform instead finds a turn of \
+        {:.2}° about ({:.3}, {:.3}, {:.3}) ({:.2}° from the permutation) and a shift of ({:.1}, {:.1}, {:.1}) mm, \
+        with a mean RMS of {:.1} mm: no better, because in a straight walk the trunk hardly turns and the transform \
+        trades against the trunk markers' offsets.\n\n",
+        angle.to_degrees(),
+        axis.x,
+        axis.y,
+        axis.z,
+        turn.to_degrees(),
+        fitted.world.1.x * 1e3,
+        fitted.world.1.y * 1e3,
+        fitted.world.1.z * 1e3,
+        fitted.mean_rms() * 1e3,
+    ));
+    md.push_str(&format!(
+        "Mean per-marker RMS: **{:.1} mm** ({:.1} mm with single joints only). Calibrated on frames 0..101 and \
+        evaluated on 101..202: {:.1} mm.\n\n\
+        What remains is mostly the Vicon solve's own misfit, not the skinning: the four pelvis markers share one \
+        residual, a vertical bounce of up to 2 cm over the gait cycle that the solved skeleton does not follow (its \
+        ankles fit the ankle markers to 2 mm), and the trunk and head markers carry the same. On top come soft tissue \
+        and marker wobble, and the head sitting at Acclaim's upperneck (its head markers also carry the upper neck's \
+        rotation). Joints are chosen from the template's joint and its parent and children, moving only for a tenth \
+        less error: a walk cannot tell the spine joints apart.\n\n\
+        | marker | part | joints (weight) | frames | RMS (mm) | max (mm) | single joint RMS (mm) |\n|---|---|---|---|---|---|---|\n",
+        fit.mean_rms() * 1e3,
+        single.mean_rms() * 1e3,
+        held.mean_rms() * 1e3
+    ));
+    for ((m, f), s) in set.markers.iter().zip(&fit.markers).zip(&single.markers) {
+        let joints: Vec<String> =
+            m.influences.iter().map(|i| format!("{} ({:.2})", rig.joints()[i.joint].name, i.weight)).collect();
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} |\n",
+            m.name,
+            m.part.name(),
+            joints.join(", "),
+            f.frames,
+            f.rms * 1e3,
+            f.max * 1e3,
+            s.rms * 1e3
+        ));
+    }
+    std::fs::write(assets.join("cmu41_fit.md"), md).unwrap();
+}
