@@ -1,4 +1,5 @@
-//! The `mocap` command: a thin shell over `mocap-formats` (and, later, the solver).
+//! The `mocap` command: a thin shell over `mocap-formats` and `mocap-synth` (and, later,
+//! the solver).
 //! Each subcommand lives in `cmd/`, rendering in `output.rs`; exit codes are decided here.
 
 mod cmd;
@@ -40,6 +41,20 @@ enum Command {
                             mocap convert 11_01.amc --skeleton 11.asf walk.bvh\n  \
                             mocap convert take.c3d markers.glb")]
     Convert(ConvertArgs),
+    /// Make synthetic training data from a motion library: retargeted onto the body24 rig,
+    /// many bodies with several marker suits each, markers skinned and corrupted.
+    ///
+    /// Writes OUT/train-000.mcshard, val-000..., test-000... (the layout is in the
+    /// mocap_synth::shard docs; at most --shard-mib each) and OUT/manifest.json (settings,
+    /// counts, which motions and subjects are in which split). Subjects and motions are
+    /// split by seed, and a take belongs to a split only when its subject and motion both
+    /// do, so test bodies and motions are never trained on. Deterministic: the same seed,
+    /// options and motion files give the same files, byte for byte.
+    #[command(after_help = "Examples:\n  \
+                            mocap synth --motions motions/ --out data/ --subjects 400\n  \
+                            mocap synth --motions motions/ --asf-dir skeletons/ --markerset my_suit.json --out data/\n  \
+                            mocap synth --motions motions/ --out look/ --subjects 5 --preview 3 --holden --sigma-s 0.2")]
+    Synth(Box<cmd::synth::SynthArgs>),
 }
 
 /// Overrides for what the input file declares.
@@ -100,6 +115,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Info(args) => cmd::info::run(&args, cli.quiet),
         Command::Convert(args) => cmd::convert::run(&args, cli.quiet),
+        Command::Synth(args) => cmd::synth::run(&args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

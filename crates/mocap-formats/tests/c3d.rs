@@ -62,8 +62,8 @@ fn sample01_six_variants_agree() {
 fn assert_parameters_kept(before: &MarkerTake, after: &MarkerTake, name: &str) {
     for g in &before.parameters.groups {
         for p in &g.parameters {
-            if g.name == "ROTATION" && p.name == "DATA_START" {
-                continue; // rotation data is not carried; its pointer is dropped on purpose
+            if g.name == "ROTATION" {
+                continue; // rotation data is not carried, so its group is dropped on purpose
             }
             if g.name == "TRIAL" && p.name.starts_with("ACTUAL_") {
                 continue; // rewritten only when the frame numbers need 32 bits
@@ -149,6 +149,15 @@ fn corpus_round_trips_through_int16_storage() {
         let tolerance = point_scale(&second) * second.take.source.unit.metres() as f32 * 0.51;
         assert_same_take(&first.take, &second.take, tolerance, &name);
         assert_parameters_kept(&first.take, &second.take, &name);
+        // Analog values within half a step of each channel's (possibly new) scale.
+        let a = &second.take.analog;
+        for (c, channel) in a.channels.iter().enumerate() {
+            let step = (channel.scale * a.general_scale).abs() as f64;
+            for (x, y) in first.take.analog.channel(c).iter().zip(a.channel(c)) {
+                let d = (*x as f64 - *y as f64).abs();
+                assert!(d <= step * 0.51 + 1e-6 * (*x as f64).abs(), "{name}: analog {} {x} vs {y} (step {step})", channel.label);
+            }
+        }
         // An int file rewritten as int keeps its scale, so its coordinates are exact.
         if first.storage.as_deref().is_some_and(|s| s.ends_with("int16")) {
             let mut again = Vec::new();

@@ -593,3 +593,66 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
         failures.join("\n  ")
     );
 }
+
+/// Files our writer makes (float and int16, from every corpus file we read) read back in
+/// ezc3d and py-c3d exactly as in our reader.
+#[test]
+fn files_we_write_read_back_in_ezc3d_and_py_c3d() {
+    let root = repo_root();
+    let data = root.join("../shared/testdata/c3d");
+    let python = match find_python(&root) {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("SKIPPED: written-file cross-check against Python readers: {why}");
+            return;
+        }
+    };
+    if !data.is_dir() {
+        eprintln!("SKIPPED: written-file cross-check: no test data at {}", data.display());
+        return;
+    }
+    let script = root.join("tests/python/dump_c3d.py");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let mut written = Vec::new();
+    let mut sources: Vec<PathBuf> = std::fs::read_dir(&data).unwrap().map(|e| e.unwrap().path()).collect();
+    sources.sort();
+    for source in &sources {
+        let Ok(take) = read_ours(source) else { continue };
+        for (tag, storage) in [("float", c3d::Storage::Float), ("int16", c3d::Storage::Int16)] {
+            let path = tmp.path().join(format!("{}.{tag}.c3d", source.file_stem().unwrap().to_string_lossy()));
+            let options = mocap_formats::WriteOptions { c3d_storage: storage, ..Default::default() };
+            mocap_formats::write_markers(&take, &path, &options).expect("write");
+            written.push(path);
+        }
+    }
+    let jobs: Mutex<VecDeque<(usize, Reader)>> =
+        Mutex::new((0..written.len()).flat_map(|i| Reader::ALL.map(|r| (i, r))).collect());
+    let failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let out_dir = tmp.path().join("dumps");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| {
+                while let Some((i, reader)) = {
+                    let next = jobs.lock().unwrap().pop_front();
+                    next
+                } {
+                    let file = &written[i];
+                    let name = format!("{} [{}]", file.file_name().unwrap().to_string_lossy(), reader.arg());
+                    let problem = match (read_ours(file), run_dump(&python, &script, file, reader, &out_dir)) {
+                        (Err(e), _) => Some(format!("{name}: our own file does not read back: {e}")),
+                        (_, Err(e)) => Some(format!("{name}: {e}")),
+                        (Ok(_), Ok(d)) if !d.ok => Some(format!("{name}: rejected: {}", d.error)),
+                        (Ok(t), Ok(d)) => compare(&t, &d, reader).0.first().map(|(_, m)| format!("{name}: {m}")),
+                    };
+                    if let Some(p) = problem {
+                        failures.lock().unwrap().push(p);
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap();
+    eprintln!("written-file cross-check: {} files x 2 readers, {} failures", written.len(), failures.len());
+    assert!(failures.is_empty(), "files we write disagree with Python readers:\n  {}", failures.join("\n  "));
+}

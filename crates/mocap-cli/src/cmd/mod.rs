@@ -2,6 +2,7 @@
 
 pub mod convert;
 pub mod info;
+pub mod synth;
 
 use anyhow::bail;
 use mocap_formats::{Contents, Error, Format, ReadOptions, Warnings};

@@ -16,6 +16,7 @@ pub fn parse(bytes: &[u8], start: usize, p: Processor, warnings: &mut Warnings) 
     let mut groups: Vec<ParameterGroup> = Vec::new();
     // Parameters may precede their group's entry: collect them by group id first.
     let mut orphans: Vec<(u8, Parameter)> = Vec::new();
+    let mut junk_groups: Vec<u8> = Vec::new();
     let mut pos = start + 4;
     let mut overflow_warned = false;
     loop {
@@ -65,6 +66,19 @@ pub fn parse(bytes: &[u8], start: usize, p: Processor, warnings: &mut Warnings) 
                 ))
             })
         };
+        if let Ok(()) = parsed
+            && !is_name(&name)
+        {
+            // Corrupt sections yield "names" of control bytes; writing them back would make
+            // the file unreadable elsewhere (ezc3d), and nothing can look them up anyway.
+            warnings.push(entry as u64, format!("ignoring an entry with the unprintable name {name:?}"));
+            if id < 0 {
+                junk_groups.push(id.unsigned_abs());
+                groups.retain(|g| g.id != id.unsigned_abs() || g.name != name.to_ascii_uppercase());
+            } else {
+                orphans.pop();
+            }
+        }
         if let Err(reason) = parsed {
             warnings.push(
                 entry as u64,
@@ -94,6 +108,9 @@ pub fn parse(bytes: &[u8], start: usize, p: Processor, warnings: &mut Warnings) 
         }
     }
     for (gid, param) in orphans {
+        if junk_groups.contains(&gid) && groups.iter().all(|g| g.id != gid) {
+            continue; // its group was junk
+        }
         match groups.iter_mut().find(|g| g.id == gid) {
             Some(g) => {
                 if g.parameters.iter().any(|q| q.name == param.name) {
@@ -125,6 +142,13 @@ pub fn parse(bytes: &[u8], start: usize, p: Processor, warnings: &mut Warnings) 
         return Err(Error::parse(Format::C3d, (start + 4) as u64, "the parameter section holds no groups"));
     }
     Ok(Parameters { groups })
+}
+
+/// Whether a group or parameter name is printable ASCII. The standard says letters,
+/// digits and underscores; real writers add spaces (Qualisys: `Uncropped Measurement
+/// Length`), never control bytes.
+fn is_name(name: &str) -> bool {
+    name.bytes().any(|b| b.is_ascii_graphic()) && name.bytes().all(|b| b.is_ascii_graphic() || b == b' ')
 }
 
 fn parse_group_body(bytes: &[u8], body: usize) -> Result<String, &'static str> {
@@ -254,9 +278,15 @@ fn checked_name(name: &str) -> Result<Vec<u8>, String> {
     Ok(b)
 }
 
+/// Descriptions longer than 127 bytes are cut: the length byte is unsigned by the
+/// standard, but ezc3d reads it signed and rejects the file.
 fn truncated(description: &str) -> Vec<u8> {
     let mut b = latin1(description);
-    b.truncate(255);
+    b.truncate(127);
+    // The reader trims trailing blanks: trim here too, so a rewrite is byte-identical.
+    while b.last().is_some_and(|c| c.is_ascii_whitespace() || *c == 0) {
+        b.pop();
+    }
     b
 }
 

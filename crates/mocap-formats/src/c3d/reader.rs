@@ -344,7 +344,7 @@ fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w:
         return analog;
     }
     let general_scale = float(ps, "ANALOG", "GEN_SCALE").filter(|g| g.is_finite()).unwrap_or(1.0);
-    let unsigned = super::writer::analog_is_unsigned(ps);
+    let unsigned = analog_is_unsigned(ps);
     let mut scales = concatenated_floats(ps, "ANALOG", "SCALE", false);
     // An offset of -32768 can only mean +32768 (the midpoint of unsigned 16-bit samples,
     // which a signed parameter cannot hold): unused channels of such files sit at 32768.
@@ -509,6 +509,13 @@ fn concatenated_floats(ps: &Parameters, group: &str, name: &str, unsigned: bool)
             _ => p.floats(),
         })
         .collect()
+}
+
+/// Whether `ANALOG:FORMAT` says the analog words (and offsets) are unsigned.
+fn analog_is_unsigned(ps: &Parameters) -> bool {
+    ps.get("ANALOG", "FORMAT")
+        .and_then(|p| p.strings().into_iter().next())
+        .is_some_and(|f| f.eq_ignore_ascii_case("UNSIGNED"))
 }
 
 /// The f64 nearest the shortest decimal that reads back as `x`: files store rates as

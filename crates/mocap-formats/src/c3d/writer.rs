@@ -68,7 +68,8 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     let scale = point_scale(take, conv, options.c3d_storage);
     let float = options.c3d_storage == Storage::Float;
     let mut ps = take.parameters.clone();
-    describe(&mut ps, take, conv, scale, frames);
+    let encoding = AnalogEncoding::choose(take, float);
+    describe(&mut ps, take, conv, scale, frames, &encoding);
     let param_bytes = params::write(&ps)?;
     let param_blocks = param_bytes.len() / BLOCK;
     let data_start = 2 + param_blocks;
@@ -87,13 +88,15 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
         max_gap: 0,
         scale,
         data_start: data_start as u16,
-        analog_samples_per_frame: spf as u16,
+        // With no channels, one "sample" per frame keeps ANALOG:RATE / POINT:RATE equal to
+        // this word, which readers such as py-c3d check.
+        analog_samples_per_frame: spf.max(1) as u16,
         frame_rate: take.frame_rate as f32,
         events: Vec::new(),
     };
     out.write_all(&header.to_intel_bytes())?;
     out.write_all(&param_bytes)?;
-    let data = encode_frames(take, conv, scale, float, spf, analog_is_unsigned(&ps));
+    let data = encode_frames(take, conv, scale, float, spf, &encoding);
     out.write_all(&data)?;
     // Pad the data to a whole block, as readers that read block by block expect.
     let pad = (BLOCK - data.len() % BLOCK) % BLOCK;
@@ -132,7 +135,14 @@ fn point_scale(take: &MarkerTake, conv: Conventions, storage: Storage) -> f32 {
 }
 
 /// Sets every parameter that describes the data from the take itself.
-fn describe(ps: &mut Parameters, take: &MarkerTake, conv: Conventions, scale: f32, frames: usize) {
+fn describe(
+    ps: &mut Parameters,
+    take: &MarkerTake,
+    conv: Conventions,
+    scale: f32,
+    frames: usize,
+    encoding: &AnalogEncoding,
+) {
     let int = |v: usize| ParamData::Int(vec![v.min(65535) as u16 as i16]);
     ps.set("POINT", "USED", vec![], int(take.marker_count()));
     ps.set("POINT", "SCALE", vec![], ParamData::Float(vec![scale]));
@@ -171,10 +181,22 @@ fn describe(ps: &mut Parameters, take: &MarkerTake, conv: Conventions, scale: f3
     set_list(ps, "ANALOG", "LABELS", &a.channels.iter().map(|c| c.label.clone()).collect::<Vec<_>>());
     set_list(ps, "ANALOG", "DESCRIPTIONS", &a.channels.iter().map(|c| c.description.clone()).collect::<Vec<_>>());
     set_list(ps, "ANALOG", "UNITS", &a.channels.iter().map(|c| c.unit.clone()).collect::<Vec<_>>());
-    set_numbers(ps, "SCALE", a.channels.iter().map(|c| ParamData::Float(vec![c.scale])));
-    // Offsets are 16-bit integers by the standard, unsigned in UNSIGNED files.
-    let unsigned = analog_is_unsigned(ps);
-    set_numbers(ps, "OFFSET", a.channels.iter().map(|c| ParamData::Int(vec![offset_word(c.offset, unsigned)])));
+    let defaults = encoding.scales.iter().all(|&s| s == 1.0);
+    if channels > 255 && defaults {
+        // Readers without continued SCALE2/OFFSET2 lists (py-c3d) fail on them; the
+        // defaults (scale 1, offset 0) need no list at all.
+        remove_continuations(ps, "ANALOG", "SCALE");
+        remove_continuations(ps, "ANALOG", "OFFSET");
+        ps.remove("ANALOG", "SCALE");
+        ps.remove("ANALOG", "OFFSET");
+    } else {
+        set_numbers(ps, "SCALE", encoding.scales.iter().map(|&s| ParamData::Float(vec![s])));
+        set_numbers(ps, "OFFSET", encoding.scales.iter().map(|_| ParamData::Int(vec![0])));
+    }
+    if ps.get("ANALOG", "FORMAT").is_some() {
+        let (d, v) = ParamData::from_strings(&["SIGNED"]);
+        ps.set("ANALOG", "FORMAT", d, v);
+    }
 
     if !take.events.is_empty() || ps.group("EVENT").is_some() {
         let e = &take.events;
@@ -203,11 +225,9 @@ fn describe(ps: &mut Parameters, take: &MarkerTake, conv: Conventions, scale: f3
             }
         }
     }
-    // The rotation data section (ROTATION group) is not carried by a take.
-    if ps.group("ROTATION").is_some() {
-        ps.set("ROTATION", "USED", vec![], int(0));
-        ps.remove("ROTATION", "DATA_START");
-    }
+    // Rotation data lives in a section of its own that a take does not carry; a ROTATION
+    // group without it makes readers (ezc3d) reject the file, so the group goes too.
+    ps.groups.retain(|g| !g.name.eq_ignore_ascii_case("ROTATION"));
 }
 
 /// Sets a text list, continued in `NAME2`, `NAME3`... beyond 255 entries; stale
@@ -251,19 +271,6 @@ fn set_numbers(ps: &mut Parameters, name: &str, values: impl Iterator<Item = Par
     }
 }
 
-/// Whether `ANALOG:FORMAT` says the analog words (and offsets) are unsigned.
-pub(super) fn analog_is_unsigned(ps: &Parameters) -> bool {
-    ps.get("ANALOG", "FORMAT")
-        .and_then(|p| p.strings().into_iter().next())
-        .is_some_and(|f| f.eq_ignore_ascii_case("UNSIGNED"))
-}
-
-fn offset_word(offset: f32, unsigned: bool) -> i16 {
-    // The signed range is -32767..=32768: the reader takes -32768 as +32768.
-    let range = if unsigned { (0.0, 65535.0) } else { (-32767.0, 32768.0) };
-    offset.round().clamp(range.0, range.1) as i32 as u16 as i16
-}
-
 fn continued(name: &str, index: usize) -> String {
     if index == 0 { name.to_string() } else { format!("{name}{}", index + 1) }
 }
@@ -278,7 +285,52 @@ fn remove_continuations(ps: &mut Parameters, group: &str, name: &str) {
 }
 
 /// Encodes the data section: per frame, the points then the analog samples.
-fn encode_frames(take: &MarkerTake, conv: Conventions, scale: f32, float: bool, spf: usize, unsigned: bool) -> Vec<u8> {
+/// How analog values become stored words: per-channel scales and offsets.
+///
+/// Every channel is stored signed with offset 0, as `value / gain`, which all readers
+/// agree on (ezc3d ignores `ANALOG:FORMAT UNSIGNED`, py-c3d misreads an offset of
+/// -32768). Float files keep each channel's scale; int16 files too where the channel
+/// fits 16 signed bits (unsigned ADC counts minus their midpoint do), and otherwise get
+/// the scale that fits its range: int16 storage quantises analog as it does points.
+struct AnalogEncoding {
+    scales: Vec<f32>,
+}
+
+impl AnalogEncoding {
+    fn choose(take: &MarkerTake, float: bool) -> AnalogEncoding {
+        let a = &take.analog;
+        let general = nonzero(a.general_scale);
+        let scales = a
+            .channels
+            .iter()
+            .enumerate()
+            .map(|(c, channel)| {
+                let scale = nonzero(channel.scale);
+                let values = a.channel(c);
+                if float {
+                    return scale;
+                }
+                let fits = values.iter().all(|v| (-32768.0..=32767.0).contains(&(v / (scale * general)).round()));
+                if fits {
+                    return scale;
+                }
+                let max = values.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                // Headroom below 32767, as for points, so a rewrite keeps this scale.
+                max / INT_RANGE as f32 / general * scale.signum()
+            })
+            .collect();
+        AnalogEncoding { scales }
+    }
+}
+
+fn encode_frames(
+    take: &MarkerTake,
+    conv: Conventions,
+    scale: f32,
+    float: bool,
+    spf: usize,
+    encoding: &AnalogEncoding,
+) -> Vec<u8> {
     let n = take.marker_count();
     let frames = take.frame_count();
     let a = &take.analog;
@@ -291,7 +343,7 @@ fn encode_frames(take: &MarkerTake, conv: Conventions, scale: f32, float: bool, 
     }
     let magnitude = scale.abs() as f64;
     let metres = conv.unit.metres();
-    let gains: Vec<f32> = a.channels.iter().map(|c| nonzero(c.scale) * nonzero(a.general_scale)).collect();
+    let gains: Vec<f32> = encoding.scales.iter().map(|s| nonzero(*s) * nonzero(a.general_scale)).collect();
     data.par_chunks_mut(frame_bytes).enumerate().for_each(|(f, out)| {
         for i in 0..n {
             let k = f * n + i;
@@ -323,18 +375,13 @@ fn encode_frames(take: &MarkerTake, conv: Conventions, scale: f32, float: bool, 
         }
         let analog_out = &mut out[n * 4 * word..];
         for s in 0..spf {
-            for (c, (gain, channel)) in gains.iter().zip(&a.channels).enumerate() {
-                let value = a.values[c * a.sample_count + f * spf + s];
-                let raw = value / gain + channel.offset.round();
+            for (c, gain) in gains.iter().enumerate() {
+                let raw = a.values[c * a.sample_count + f * spf + s] / gain;
                 let at = (s * channels + c) * word;
                 if float {
                     analog_out[at..at + 4].copy_from_slice(&raw.to_le_bytes());
                 } else {
-                    let q = if unsigned {
-                        raw.round().clamp(0.0, 65535.0) as u16
-                    } else {
-                        raw.round().clamp(-32768.0, 32767.0) as i16 as u16
-                    };
+                    let q = raw.round().clamp(-32768.0, 32767.0) as i16;
                     analog_out[at..at + 2].copy_from_slice(&q.to_le_bytes());
                 }
             }
