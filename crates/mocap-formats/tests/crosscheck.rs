@@ -633,10 +633,8 @@ fn files_we_write_read_back_in_ezc3d_and_py_c3d() {
     std::thread::scope(|s| {
         for _ in 0..2 {
             s.spawn(|| {
-                while let Some((i, reader)) = {
-                    let next = jobs.lock().unwrap().pop_front();
-                    next
-                } {
+                loop {
+                    let Some((i, reader)) = jobs.lock().unwrap().pop_front() else { break };
                     let file = &written[i];
                     let name = format!("{} [{}]", file.file_name().unwrap().to_string_lossy(), reader.arg());
                     let problem = match (read_ours(file), run_dump(&python, &script, file, reader, &out_dir)) {
