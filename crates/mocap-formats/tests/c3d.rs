@@ -155,7 +155,11 @@ fn corpus_round_trips_through_int16_storage() {
             let step = (channel.scale * a.general_scale).abs() as f64;
             for (x, y) in first.take.analog.channel(c).iter().zip(a.channel(c)) {
                 let d = (*x as f64 - *y as f64).abs();
-                assert!(d <= step * 0.51 + 1e-6 * (*x as f64).abs(), "{name}: analog {} {x} vs {y} (step {step})", channel.label);
+                assert!(
+                    d <= step * 0.51 + 1e-6 * (*x as f64).abs(),
+                    "{name}: analog {} {x} vs {y} (step {step})",
+                    channel.label
+                );
             }
         }
         // An int file rewritten as int keeps its scale, so its coordinates are exact.

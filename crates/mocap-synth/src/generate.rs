@@ -18,26 +18,27 @@ section 4.1.1: many bodies, three marker configurations each, Holden's corruptio
 4. **Sink** ([`Synthesizer::generate`]): the records go to a callback in plan order.
 
 # Bodies
-A subject is a body *transform*: an overall height scale `h`, uniform in
-[`BodyVariation::height`], and a factor per bone, uniform in `1 ± `[`BodyVariation::segment`],
-shared by the two sides of a mirror pair (`left_knee` and `right_knee`) so bodies stay
-symmetric. A take's skeleton is the retargeted source skeleton (the source subject's
-proportions: one fixed Daz body for the CMU BVH release, five HDM05 actors) with every
-bone offset scaled by `h × factor` and local rotations unchanged. The root's rest position
-and its translation in every frame scale by the leg factor: the ratio of the root's rest
-height above the lowest joint after and before, so feet stay on the floor and strides
-lengthen with the legs. The ranges are uniform, not population frequencies: the solver
-should cover the adult range evenly (the defaults give about 1.3 m to 2.05 m for the
-1.53 m Daz body and the 1.6 to 1.8 m HDM05 actors; per-bone factors vary proportions as
-much as adults do, a few per cent).
+A subject is a standing height, uniform in [`BodyVariation::height`] (1.50 to 1.95 m by
+default: about the 1st to 99th percentile of adult stature, women and men together), and
+a factor per bone, uniform in `1 ± `[`BodyVariation::segment`] (7%: adults' limb proportions
+vary by a few per cent), shared by the two sides of a mirror pair (`left_knee` and
+`right_knee`) so bodies stay symmetric. A take's skeleton is the retargeted source
+skeleton (the source subject's proportions: one fixed 1.55 m Daz body for the CMU BVH
+release, five HDM05 actors of 1.75 to 1.98 m) with every bone offset multiplied by its
+factor, then the whole skeleton scaled to the subject's height ([`stature`]), local
+rotations unchanged. So a subject is equally tall in every take, and its proportions are
+the source's, varied. The root's rest position and its translation in every frame scale by
+the leg factor: the ratio of the root's rest height above the lowest joint after and
+before, so feet stay on the floor and strides lengthen with the legs. The ranges are
+uniform, not population frequencies: the solver should cover the adult range evenly.
 
 # Suits
 A suit is one marker configuration of a subject, [`SynthConfig::suits_per_subject`] of them
 (3, as in the paper). The marker set describes markers on the rig's template body; for a
 take's body each offset is scaled like the bone it sits on: along the bone leaving its
-joint (when the joint has exactly one child) by that bone's length ratio to the rig's, across
-it by the overall size ratio (rest heights of the two skeletons). Then the suit moves every
-marker, in the rest pose, by a random vector along the skin (perpendicular to the
+joint (when the joint has exactly one child) by that bone's length ratio to the rig's,
+across it by the overall size ratio (of the two rest poses' heights, see [`stature`]).
+Then the suit moves every marker, in the rest pose, by a random vector along the skin (perpendicular to the
 marker's outward direction: its offset's component across the bone) of length uniform in
 [`SuitVariation::offset`] (1 to 3 cm), and out along that direction by the suit's marker
 radius (one per suit, uniform in [`SuitVariation::radius`]) minus the radius the set's
@@ -73,8 +74,8 @@ whatever the number of threads.
 # Frame rate
 60 Hz by default. The sources (CMU, HDM05) are 120 Hz, so 60 Hz is an exact 2:1
 decimation (no interpolation); the solver's 64-frame windows then span 1.07 s, about one
-gait cycle, where at 120 Hz they would see half a step; and it halves the storage. Real
-takes at other rates are resampled to the model's rate before solving.
+gait cycle, where at 120 Hz they would see half a step; and it halves the storage. Takes
+at other rates can be brought to it with `Motion::resampled` and `MarkerTake::resampled`.
 
 # Example
 ```
@@ -95,8 +96,8 @@ let motions = vec![synth.prepare(&source).unwrap()];
 assert_eq!(motions[0].motion.frame_count(), 120); // 2 s at 60 Hz
 let plan = synth.plan(&motions).unwrap();
 let mut takes = Vec::new();
-synth.generate(&motions, &plan, |t| { takes.push(t); Ok::<_, std::io::Error>(()) }, |_| {}).unwrap();
-assert_eq!(takes.len(), plan.takes.len());
+let summary = synth.generate(&motions, &plan, |t| { takes.push(t); Ok::<_, std::io::Error>(()) }, |_| {}).unwrap();
+assert_eq!(takes.len(), summary.train.takes + summary.validation.takes + summary.test.takes);
 assert!(takes.iter().all(|t| t.frames() == 120 && t.clean.len() == 120 * 41));
 ```
 */
@@ -151,10 +152,10 @@ pub struct SynthConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BodyVariation {
-    /// Range of the overall scale of the source skeleton, uniform. Default [0.85, 1.15].
+    /// Range of the standing height ([`stature`]), metres, uniform. Default [1.50, 1.95].
     pub height: [f32; 2],
-    /// Largest relative change of one bone's length beyond the overall scale, uniform in
-    /// `1 ± segment`, below 0.5. Default 0.07.
+    /// Largest relative change of one bone's length against the source's proportions,
+    /// uniform in `1 ± segment`, below 0.5. Default 0.07.
     pub segment: f32,
 }
 
@@ -205,7 +206,7 @@ impl Default for SynthConfig {
 
 impl Default for BodyVariation {
     fn default() -> BodyVariation {
-        BodyVariation { height: [0.85, 1.15], segment: 0.07 }
+        BodyVariation { height: [1.5, 1.95], segment: 0.07 }
     }
 }
 
@@ -329,31 +330,36 @@ pub struct PreparedMotion {
     pub motion: Motion,
 }
 
-/// A subject's body: how it scales a source skeleton (see the [module docs](self)).
+/// A subject's body: how it reshapes a source skeleton (see the [module docs](self)).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Body {
-    /// Overall scale of every bone.
+    /// Standing height ([`stature`]), metres.
     pub height: f32,
-    /// Per rig joint, the factor of its offset from its parent beyond `height` (1 for the
-    /// root, whose rest position scales by the leg factor instead).
+    /// Per rig joint, the factor of its offset from its parent against the source's
+    /// proportions (1 for the root, whose rest position scales by the leg factor instead).
     pub bones: Vec<f32>,
 }
 
 impl Body {
-    /// The skeleton and motion on this body: bone offsets (and end sites) scaled by
-    /// `height × bones[j]`, local rotations kept, the root's rest position and translation
-    /// scaled by the leg factor.
-    pub fn apply(&self, skeleton: &Skeleton, motion: &Motion) -> (Skeleton, Motion) {
+    /// The skeleton and motion of `rig`'s joints on this body: bone offsets (and end sites)
+    /// multiplied by `bones[j]` and then all by the one scale that makes the [`stature`]
+    /// `height`; local rotations kept; the root's rest position and translation scaled by
+    /// the leg factor.
+    pub fn apply(&self, skeleton: &Skeleton, motion: &Motion, rig: &Rig) -> (Skeleton, Motion) {
         let mut out = skeleton.clone();
-        for (j, joint) in out.joints.iter_mut().enumerate().skip(1) {
-            let f = self.height * self.bones[j];
-            joint.offset *= f;
-            joint.end_site = joint.end_site.map(|e| e * f);
-        }
+        let scale_bones = |s: &mut Skeleton, f: &dyn Fn(usize) -> f32| {
+            for (j, joint) in s.joints.iter_mut().enumerate().skip(1) {
+                joint.offset *= f(j);
+                joint.end_site = joint.end_site.map(|e| e * f(j));
+            }
+        };
+        scale_bones(&mut out, &|j| self.bones[j]);
+        let scale = self.height / stature(&out, rig);
+        let scale = if scale.is_finite() && scale > 0.0 { scale } else { 1.0 };
+        scale_bones(&mut out, &|_| scale);
         let leg = leg_height(&out) / leg_height(skeleton);
-        let leg = if leg.is_finite() { leg } else { self.height };
+        let leg = if leg.is_finite() && leg > 0.0 { leg } else { scale };
         out.joints[0].offset *= leg;
-        out.joints[0].end_site = out.joints[0].end_site.map(|e| e * self.height * self.bones[0]);
         let n = out.len();
         let translations = motion
             .translations
@@ -372,10 +378,24 @@ fn leg_height(skeleton: &Skeleton) -> f32 {
     rest[0].z - rest.iter().map(|p| p.z).fold(f32::INFINITY, f32::min)
 }
 
-/// Height of a skeleton in the rest pose: highest joint minus lowest.
-fn rest_height(skeleton: &Skeleton) -> f32 {
-    let z = skeleton.rest_positions().iter().map(|p| p.z).collect::<Vec<_>>();
-    z.iter().copied().fold(f32::NEG_INFINITY, f32::max) - z.iter().copied().fold(f32::INFINITY, f32::min)
+/// The rest pose's highest point (a joint or an end site) above its lowest joint.
+fn span(skeleton: &Skeleton) -> f32 {
+    let rest = skeleton.rest_positions();
+    let ends = skeleton.joints.iter().zip(&rest).filter_map(|(j, p)| j.end_site.map(|e| (*p + e).z));
+    let top = rest.iter().map(|p| p.z).chain(ends).fold(f32::NEG_INFINITY, f32::max);
+    top - rest.iter().map(|p| p.z).fold(f32::INFINITY, f32::min)
+}
+
+/// Standing height of a skeleton of `rig`'s joints, metres: its rest pose's span from the
+/// lowest joint to the highest point (the top of the head's end site), times the rig's own
+/// ratio of standing height to span (its rest pose stands on the floor, so this adds the
+/// sole below the lowest joint, the ball of the foot). 1.75 m for `body24`'s template.
+pub fn stature(skeleton: &Skeleton, rig: &Rig) -> f32 {
+    let template = rig.skeleton();
+    let rest = template.rest_positions();
+    let low = rest.iter().map(|p| p.z).fold(f32::INFINITY, f32::min);
+    let on_floor = (low + span(&template)) / span(&template);
+    span(skeleton) * on_floor
 }
 
 /// A subject of the plan.
@@ -455,7 +475,7 @@ pub struct SplitSummary {
     pub unused_motions: usize,
 }
 
-/// Counts per split, indexed by [`Split`] as `usize` (train, validation, test).
+/// Counts per split.
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct Summary {
     /// Training counts.
@@ -540,7 +560,8 @@ pub struct Synthesizer {
     neighbours: Vec<Vec<usize>>,
     /// The child of each rig joint that has exactly one.
     only_child: Vec<Option<usize>>,
-    template_height: f32,
+    /// Rest-pose span of the rig's template, for marker scaling.
+    template_span: f32,
 }
 
 /// Domains of the seeded hashes, so no two uses share a stream.
@@ -577,8 +598,9 @@ impl Synthesizer {
     ) -> Result<Synthesizer, GenerateError> {
         config.validate()?;
         markers.validate(&rig)?;
-        if markers.markers.len() > u32::MAX as usize {
-            return Err(GenerateError::Input("too many markers".into()));
+        if rig.joints().len() > NO_JOINT as usize {
+            // Records index joints with a u8, NO_JOINT marking an unused slot.
+            return Err(GenerateError::Input(format!("rig `{}` has more joints than a shard holds (255)", rig.name())));
         }
         let corruptor = Corruptor::with_gap_statistics(config.corruption.clone(), gaps)?;
         let template = rig.skeleton();
@@ -595,8 +617,8 @@ impl Synthesizer {
                 }
             })
             .collect();
-        let template_height = rest_height(&template);
-        Ok(Synthesizer { rig, markers, config, corruptor, neighbours, only_child, template_height })
+        let template_span = span(&template);
+        Ok(Synthesizer { rig, markers, config, corruptor, neighbours, only_child, template_span })
     }
 
     /// The configuration in force.
@@ -766,7 +788,7 @@ impl Synthesizer {
         let v = &self.config.suit;
         let mut rng = stream(&[self.config.seed, Domain::Suit as u64, subject as u64, suit as u64]);
         let radius = uniform(&mut rng, v.radius);
-        let overall = rest_height(skeleton) / self.template_height;
+        let overall = span(skeleton) / self.template_span;
         let overall = if overall.is_finite() && overall > 0.0 { overall } else { 1.0 };
         let rig = self.rig.joints();
         let mut set = self.markers.clone();
@@ -813,9 +835,9 @@ impl Synthesizer {
         let (skeleton, motion) = if take.mirrored {
             let (s, m) = mirror(&base.skeleton, &base.motion, &self.rig)
                 .map_err(|source| GenerateError::Retarget { motion: base.name.clone(), source })?;
-            subject.body.apply(&s, &m)
+            subject.body.apply(&s, &m, &self.rig)
         } else {
-            subject.body.apply(&base.skeleton, &base.motion)
+            subject.body.apply(&base.skeleton, &base.motion, &self.rig)
         };
         let set = self.suit(&skeleton, take.subject, take.suit);
         let clean = set.markers_for_motion(&skeleton, &motion);
@@ -870,14 +892,15 @@ impl Synthesizer {
     /// Makes every take of `plan` from `motions` (those the plan was made from), in
     /// parallel, and hands the records to `sink` in plan order on the calling thread.
     /// `progress` is called from worker threads with the frame count of each take made.
-    /// Stops at the first error, the sink's included.
+    /// Stops at the first error, the sink's included. Returns the counts per split
+    /// ([`Plan::summary`]).
     pub fn generate<E>(
         &self,
         motions: &[PreparedMotion],
         plan: &Plan,
         mut sink: impl FnMut(TakeRecord) -> Result<(), E>,
         progress: impl Fn(usize) + Sync,
-    ) -> Result<(), GenerateError>
+    ) -> Result<Summary, GenerateError>
     where
         E: Into<Box<dyn Error + Send + Sync>>,
     {
@@ -915,7 +938,7 @@ impl Synthesizer {
                     sink(record).map_err(|e| GenerateError::Sink(e.into()))?;
                 }
             }
-            Ok(())
+            Ok(plan.summary())
         })
     }
 }

@@ -483,6 +483,7 @@ impl<'a> ShardReader<'a> {
             Cursor { bytes: self.bytes, at: start, end },
             self.meta.marker_names.len(),
             self.meta.joint_names.len(),
+            i + 1 == self.len(),
         )
     }
 
@@ -587,7 +588,8 @@ fn read_meta(mut c: Cursor, m: usize, j: usize) -> Result<ShardMeta, ShardError>
     Ok(ShardMeta { marker_names, marker_body_parts, reference_markers, joint_names, joint_parents, joint_body_parts })
 }
 
-fn read_take(mut c: Cursor, m: usize, j: usize) -> Result<TakeRecord, ShardError> {
+/// Parses a take record from `c`; the `last` one is followed by the `pad8` before the index.
+fn read_take(mut c: Cursor, m: usize, j: usize, last: bool) -> Result<TakeRecord, ShardError> {
     let name = c.string()?;
     let f = c.u32()? as usize;
     let frame_rate = c.f32()?;
@@ -635,7 +637,8 @@ fn read_take(mut c: Cursor, m: usize, j: usize) -> Result<TakeRecord, ShardError
         }
         ghosts.push(Ghost { frame, position });
     }
-    if c.at != c.end {
+    let pad8 = last && c.end - c.at < 8 && c.end.is_multiple_of(8) && c.bytes[c.at..c.end].iter().all(|&b| b == 0);
+    if c.at != c.end && !pad8 {
         return corrupt(format!("take {name:?} has trailing bytes"));
     }
     Ok(TakeRecord {

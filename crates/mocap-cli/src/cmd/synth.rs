@@ -72,10 +72,10 @@ pub struct SynthArgs {
     /// Motions each suit performs.
     #[arg(long, value_name = "N", default_value_t = SynthConfig::default().motions_per_suit)]
     pub motions_per_suit: u32,
-    /// Range of the overall body scale, relative to the source skeleton [default: 0.85,1.15].
+    /// Range of the subjects' standing heights, metres [default: 1.5,1.95].
     #[arg(long, value_name = "MIN,MAX", value_parser = pair)]
-    pub height_scale: Option<[f32; 2]>,
-    /// Largest relative change of one bone's length beyond the overall scale.
+    pub height: Option<[f32; 2]>,
+    /// Largest relative change of one bone's length against the source's proportions.
     #[arg(long, value_name = "FRACTION", default_value_t = SynthConfig::default().body.segment)]
     pub segment_scale: f32,
     /// Range of each marker's displacement along the skin between suits, metres
@@ -94,8 +94,9 @@ pub struct SynthArgs {
     /// Do not add mirrored copies of the training motions.
     #[arg(long)]
     pub no_mirror: bool,
-    /// Also write N takes (spread over the data set) to OUT/preview/ as <take>_raw.c3d,
-    /// <take>_clean.c3d and <take>_skeleton.bvh.
+    /// Also write N takes (spread over the data set) to OUT/preview/ as TAKE_raw.c3d (raw
+    /// markers and ghosts), TAKE_clean.c3d and TAKE_skeleton.bvh (the ground truth), to open
+    /// in Blender.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub preview: usize,
     /// Largest shard, MiB: a split's takes go to as many shards as needed.
@@ -305,7 +306,7 @@ impl SynthArgs {
             max_frames: self.max_frames,
             mirror: !self.no_mirror,
             body: mocap_synth::generate::BodyVariation {
-                height: self.height_scale.unwrap_or(d.body.height),
+                height: self.height.unwrap_or(d.body.height),
                 segment: self.segment_scale,
             },
             suit: mocap_synth::generate::SuitVariation {
@@ -341,12 +342,20 @@ fn split_name_ext(path: &Path) -> Option<(String, String)> {
     Some((name[..stem_len].to_string(), ext))
 }
 
+/// The ASF files of each folder.
+type AsfFiles = BTreeMap<PathBuf, Vec<PathBuf>>;
+
 /// Every motion file (sorted by path) and every ASF file by folder, below `root`.
-fn walk(root: &Path) -> anyhow::Result<(Vec<Found>, BTreeMap<PathBuf, Vec<PathBuf>>)> {
+fn walk(root: &Path) -> anyhow::Result<(Vec<Found>, AsfFiles)> {
     let mut motions = Vec::new();
-    let mut asfs: BTreeMap<PathBuf, Vec<PathBuf>> = BTreeMap::new();
+    let mut asfs = AsfFiles::new();
     let mut stack = vec![root.to_path_buf()];
+    // Folder links are followed, each folder once, so a link loop ends.
+    let mut seen = BTreeSet::new();
     while let Some(dir) = stack.pop() {
+        if !seen.insert(std::fs::canonicalize(&dir).unwrap_or_else(|_| dir.clone())) {
+            continue;
+        }
         let mut entries: Vec<PathBuf> = std::fs::read_dir(&dir)
             .with_context(|| format!("{}: cannot list", dir.display()))?
             .map(|e| e.map(|e| e.path()))
@@ -378,7 +387,7 @@ fn walk(root: &Path) -> anyhow::Result<(Vec<Found>, BTreeMap<PathBuf, Vec<PathBu
 /// The ASF of an AMC file: from its folder, then the --asf-dir folders, the candidate whose
 /// name (or its end after an underscore) is the longest start of the AMC's name, followed
 /// by `_` or nothing.
-fn find_asf(amc: &Path, asfs: &BTreeMap<PathBuf, Vec<PathBuf>>, extra: &[Vec<PathBuf>]) -> Option<PathBuf> {
+fn find_asf(amc: &Path, asfs: &AsfFiles, extra: &[Vec<PathBuf>]) -> Option<PathBuf> {
     let (stem, _) = split_name_ext(amc)?;
     let stem = stem.to_ascii_lowercase();
     let score = |asf: &PathBuf| -> Option<usize> {
@@ -517,7 +526,7 @@ fn record_bytes(t: &TakeRecord) -> u64 {
         + t.ghosts.len() as u64 * 16
 }
 
-/// The shards, manifest and previews an earlier run left in `out`.
+/// The shards, manifest and previews an earlier run left in `out`, and its temporary files.
 fn ours(out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     let mut found = Vec::new();
     let is_shard = |n: &str| {
@@ -527,7 +536,11 @@ fn ours(out: &Path) -> anyhow::Result<Vec<PathBuf>> {
     for entry in std::fs::read_dir(out)? {
         let path = entry?.path();
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
-        if name == "manifest.json" || is_shard(&name) {
+        // Temporary files of a run that stopped half-way: `.train-000.mcshard.tmp`, and
+        // `.manifest.json.<pid>.tmp` from mocap_formats::write_atomically.
+        let tmp = name.strip_prefix('.').and_then(|n| n.strip_suffix(".tmp")).unwrap_or_default();
+        let tmp = is_shard(tmp) || tmp.starts_with("manifest.json.");
+        if name == "manifest.json" || is_shard(&name) || tmp {
             found.push(path);
         }
     }
@@ -772,14 +785,17 @@ pub fn run(args: &SynthArgs, quiet: bool) -> anyhow::Result<()> {
         |frames| bar.inc(frames as u64),
     );
     bar.finish_and_clear();
-    if let Err(e) = result {
-        for s in &mut shards {
-            if let Some(open) = s.open.take() {
-                let _ = std::fs::remove_file(&open.tmp);
+    let summary = match result {
+        Ok(summary) => summary,
+        Err(e) => {
+            for s in &mut shards {
+                if let Some(open) = s.open.take() {
+                    let _ = std::fs::remove_file(&open.tmp);
+                }
             }
+            return Err(e.into());
         }
-        return Err(e.into());
-    }
+    };
     for s in &mut shards {
         if s.open.is_none() && s.done.is_empty() {
             s.start(&args.out, &meta)?; // every split has a shard, empty or not
@@ -789,7 +805,6 @@ pub fn run(args: &SynthArgs, quiet: bool) -> anyhow::Result<()> {
     let make_s = making.elapsed().as_secs_f64();
 
     let set = synth.markers();
-    let summary = plan.summary();
     let manifest = Manifest {
         generator: format!("mocap {}", env!("CARGO_PKG_VERSION")),
         shard_format: "MCSHARD1",
@@ -844,4 +859,50 @@ pub fn run(args: &SynthArgs, quiet: bool) -> anyhow::Result<()> {
         started.elapsed().as_secs_f64()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The defaults the help text states by hand are the library's.
+    #[test]
+    fn help_states_the_library_defaults() {
+        let cmd = SynthArgs::augment_args(clap::Command::new("synth"));
+        let help = |id: &str| {
+            let arg = cmd.get_arguments().find(|a| a.get_id() == id).unwrap_or_else(|| panic!("no --{id}"));
+            arg.get_help().map(|h| h.to_string()).unwrap_or_default()
+        };
+        let num = |v: f32| format!("{}", (v as f64 * 1e6).round() / 1e6);
+        let two = |[a, b]: [f32; 2]| format!("{},{}", num(a), num(b));
+        let span = |e: Events| two([e.min_s, e.max_s]);
+        let c = CorruptionConfig::default();
+        let s = SynthConfig::default();
+        let sp = &s.splits;
+        for (id, value) in [
+            ("sigma_o", num(c.sigma_o)),
+            ("sigma_s", num(c.sigma_s)),
+            ("sigma_i", num(c.sigma_i)),
+            ("jitter_mm", num(c.jitter * 1000.0)),
+            ("gap_occupancy", num(c.gaps.occupancy)),
+            ("gap_long_share", num(c.gaps.long_share)),
+            ("gap_long_s", two([c.gaps.long_min_s, c.gaps.long_max_s])),
+            ("swap_rate", num(c.swaps.rate)),
+            ("swap_s", span(c.swaps)),
+            ("duplicate_rate", num(c.duplicates.rate)),
+            ("duplicate_s", span(c.duplicates)),
+            ("duplicate_offset_mm", num(c.duplicate_offset * 1000.0)),
+            ("duplicate_label", num(c.duplicate_label)),
+            ("stray_rate", num(c.strays.rate)),
+            ("stray_s", span(c.strays)),
+            ("stray_radius", num(c.stray_radius)),
+            ("height", two(s.body.height)),
+            ("suit_offset", two(s.suit.offset)),
+            ("marker_radius", two(s.suit.radius)),
+            ("split", format!("{},{},{}", sp.train, sp.validation, sp.test)),
+        ] {
+            let text = help(id);
+            assert!(text.contains(&format!("[default: {value}]")), "--{id}: `{text}` should say [default: {value}]");
+        }
+    }
 }
