@@ -112,6 +112,28 @@ impl Motion {
         self.rotations.len().checked_div(self.joint_count).unwrap_or(0)
     }
 
+    /// Checks that the skeleton is valid and this motion fits it (a rotation and a
+    /// translation per joint per frame) at a positive frame rate: what every writer needs.
+    pub fn check(&self, skeleton: &Skeleton) -> Result<(), SkeletonError> {
+        skeleton.validate()?;
+        let n = skeleton.len();
+        if self.joint_count != n
+            || self.rotations.len() != self.translations.len()
+            || (n > 0 && !self.rotations.len().is_multiple_of(n))
+        {
+            return Err(SkeletonError(format!(
+                "the motion ({} joints, {} rotations, {} translations) does not fit the {n}-joint skeleton",
+                self.joint_count,
+                self.rotations.len(),
+                self.translations.len()
+            )));
+        }
+        if !(self.frame_rate.is_finite() && self.frame_rate > 0.0) {
+            return Err(SkeletonError(format!("the frame rate {} is not positive", self.frame_rate)));
+        }
+        Ok(())
+    }
+
     /// Local rotations of one frame.
     pub fn frame_rotations(&self, frame: usize) -> &[Quat] {
         &self.rotations[frame * self.joint_count..(frame + 1) * self.joint_count]

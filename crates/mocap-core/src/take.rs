@@ -129,6 +129,26 @@ impl MarkerTake {
         self.frames
     }
 
+    /// Checks that the per-cell arrays hold `frames * markers` entries and that a take
+    /// with frames has a positive rate: what every writer needs.
+    pub fn check(&self) -> Result<(), String> {
+        let n = self.frames.checked_mul(self.labels.len()).ok_or("the frame count times the marker count overflows")?;
+        let lens = [self.positions.len(), self.valid.len(), self.residuals.len(), self.camera_masks.len()];
+        if lens.iter().any(|&l| l != n) {
+            return Err(format!(
+                "the marker take ({} markers x {} frames) holds {} positions and {} validity flags",
+                self.labels.len(),
+                self.frames,
+                self.positions.len(),
+                self.valid.len()
+            ));
+        }
+        if self.frames > 0 && !(self.frame_rate.is_finite() && self.frame_rate > 0.0) {
+            return Err(format!("the marker frame rate {} is not positive", self.frame_rate));
+        }
+        Ok(())
+    }
+
     /// Duration of the take in seconds (frame count over frame rate).
     pub fn duration(&self) -> f64 {
         if self.frame_rate > 0.0 { self.frame_count() as f64 / self.frame_rate } else { 0.0 }

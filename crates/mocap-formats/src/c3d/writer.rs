@@ -23,19 +23,7 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     let n = take.marker_count();
     let frames = take.frame_count();
     let limit = |reason: String| Error::Limit { format: Format::C3d, reason };
-    let cells = n.checked_mul(frames).ok_or_else(|| limit("marker count times frame count overflows".into()))?;
-    if [take.positions.len(), take.valid.len(), take.residuals.len(), take.camera_masks.len()]
-        .iter()
-        .any(|&l| l != cells)
-    {
-        return Err(Error::Unsupported {
-            format: Format::C3d,
-            reason: format!(
-                "the take is inconsistent: {n} markers x {frames} frames but {} positions",
-                take.positions.len()
-            ),
-        });
-    }
+    take.check().map_err(|reason| Error::Unsupported { format: Format::C3d, reason })?;
     if n > 65535 {
         return Err(limit(format!("{n} markers (C3D holds at most 65535)")));
     }

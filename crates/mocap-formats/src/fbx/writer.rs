@@ -55,10 +55,13 @@ pub(crate) fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions)
         return Err(unsupported("the scene has neither a skeleton nor markers".into()));
     }
     if let Some((skeleton, motion)) = scene.skeleton {
-        check_motion(skeleton, motion).map_err(unsupported)?;
+        if skeleton.is_empty() {
+            return Err(unsupported("the skeleton has no joints".into()));
+        }
+        motion.check(skeleton).map_err(|e| unsupported(e.0))?;
     }
     if let Some(take) = scene.markers {
-        check_markers(take).map_err(unsupported)?;
+        take.check().map_err(unsupported)?;
     }
     let space = Space::new(options.unit.unwrap_or(LengthUnit::Centimetre), options.up.unwrap_or(UpAxis::Y));
     // One rate for the file: the motion's, else the markers'. Key times are each
@@ -114,46 +117,6 @@ pub(crate) fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions)
         ),
     ];
     nodes::write_file(&top, VERSION, out)
-}
-
-fn check_motion(skeleton: &Skeleton, motion: &Motion) -> Result<(), String> {
-    skeleton.validate().map_err(|e| e.0)?;
-    let n = skeleton.len();
-    if n == 0 {
-        return Err("the skeleton has no joints".into());
-    }
-    if motion.joint_count != n
-        || motion.rotations.len() != motion.translations.len()
-        || !motion.rotations.len().is_multiple_of(n)
-    {
-        return Err(format!(
-            "the motion ({} joints, {} rotations, {} translations) does not fit the {n}-joint skeleton",
-            motion.joint_count,
-            motion.rotations.len(),
-            motion.translations.len()
-        ));
-    }
-    if !(motion.frame_rate.is_finite() && motion.frame_rate > 0.0) {
-        return Err(format!("the frame rate {} is not positive", motion.frame_rate));
-    }
-    Ok(())
-}
-
-fn check_markers(take: &MarkerTake) -> Result<(), String> {
-    let n = take.labels.len() * take.frames;
-    if take.positions.len() != n || take.valid.len() != n {
-        return Err(format!(
-            "the marker take ({} markers x {} frames) holds {} positions and {} validity flags",
-            take.labels.len(),
-            take.frames,
-            take.positions.len(),
-            take.valid.len()
-        ));
-    }
-    if !(take.frame_rate.is_finite() && take.frame_rate > 0.0) {
-        return Err(format!("the marker frame rate {} is not positive", take.frame_rate));
-    }
-    Ok(())
 }
 
 fn last_frame_time(frames: usize, rate: f64) -> f64 {

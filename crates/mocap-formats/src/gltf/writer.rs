@@ -21,10 +21,10 @@ pub(super) fn write(scene: &Scene, binary: bool, out: &mut impl Write, _options:
     // The reader gives a markers-only file an empty skeleton: treat it as none.
     let skeleton = scene.skeleton.filter(|(s, _)| !s.is_empty());
     if let Some((skeleton, motion)) = skeleton {
-        check_motion(skeleton, motion).map_err(unsupported)?;
+        motion.check(skeleton).map_err(|e| unsupported(e.0))?;
     }
     if let Some(markers) = scene.markers {
-        check_markers(markers).map_err(unsupported)?;
+        markers.check().map_err(unsupported)?;
     }
     if skeleton.is_none() && scene.markers.is_none() {
         return Err(unsupported("there is neither a skeleton nor markers to write".into()));
@@ -44,43 +44,6 @@ pub(super) fn write(scene: &Scene, binary: bool, out: &mut impl Write, _options:
         }
     }
     b.finish(scene_nodes, &extras, binary, format, out)
-}
-
-fn check_motion(skeleton: &Skeleton, motion: &Motion) -> Result<(), String> {
-    skeleton.validate().map_err(|e| e.0)?;
-    let n = skeleton.len();
-    if motion.joint_count != n
-        || motion.rotations.len() != motion.translations.len()
-        || !motion.rotations.len().is_multiple_of(n)
-    {
-        return Err(format!(
-            "the motion ({} joints, {} rotations, {} translations) does not fit the {n}-joint skeleton",
-            motion.joint_count,
-            motion.rotations.len(),
-            motion.translations.len()
-        ));
-    }
-    if !(motion.frame_rate.is_finite() && motion.frame_rate > 0.0) {
-        return Err(format!("the frame rate {} is not positive", motion.frame_rate));
-    }
-    Ok(())
-}
-
-fn check_markers(take: &MarkerTake) -> Result<(), String> {
-    let n = take.frames * take.labels.len();
-    if take.positions.len() != n || take.valid.len() != n {
-        return Err(format!(
-            "the marker take ({} frames of {} markers) holds {} positions and {} validity flags",
-            take.frames,
-            take.labels.len(),
-            take.positions.len(),
-            take.valid.len()
-        ));
-    }
-    if take.frames > 0 && !(take.frame_rate.is_finite() && take.frame_rate > 0.0) {
-        return Err(format!("the marker frame rate {} is not positive", take.frame_rate));
-    }
-    Ok(())
 }
 
 /// The document being built and its binary buffer. Every value written is an f32, so
