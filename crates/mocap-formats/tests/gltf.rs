@@ -616,6 +616,18 @@ fn hostile_and_unsupported_input_gives_clear_errors() {
     assert!(err.to_string().contains("past the end"), "{err}");
 }
 
+/// Found by fuzzing: gltf-json's mesh validation indexed a POSITION accessor unchecked and
+/// panicked. Meshes are dropped unread, so such a file is a skeleton like any other.
+#[test]
+fn r_fuzz_mesh_with_a_missing_position_accessor_does_not_panic() {
+    let (skeleton, motion) = two_joints();
+    let mut doc = gltf_json(&Scene { skeleton: Some((&skeleton, &motion)), markers: None });
+    doc["meshes"] = serde_json::json!([{ "primitives": [{ "attributes": { "POSITION": 999 } }] }]);
+    doc["nodes"][1]["mesh"] = 0.into();
+    let file = gltf::read_bytes(&serde_json::to_vec(&doc).unwrap(), &ReadOptions::default()).unwrap();
+    assert_eq!(file.skeleton.len(), skeleton.len());
+}
+
 /// A small xorshift generator, so mutations are the same in every run.
 fn xorshift(mut seed: u64) -> impl FnMut() -> u64 {
     move || {
