@@ -30,6 +30,7 @@ assert_eq!(mocap_core::split_subject(&take.labels[0]), (Some("Male"), "LFWT"));
 
 pub mod params;
 pub mod resample;
+pub mod rigid;
 pub mod skeleton;
 pub mod take;
 pub mod units;

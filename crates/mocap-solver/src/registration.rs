@@ -37,6 +37,7 @@ picks the frame of smallest rotation over the whole window with no reliability n
 its numbers come with oracle registration. Here the transform only ever sees raw markers.
 */
 
+use mocap_core::rigid::{horn_rotation, symmetric_eigen};
 use mocap_core::{Quat, Vec3};
 
 /// A rigid transform (rotation then translation, no scale): `p ↦ rotation * p + translation`.
@@ -199,7 +200,7 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
             }
             Quat::from_rotation_arc(to_vec3(axis_s), to_vec3(v))
         }
-        _ => horn_rotation(&cross),
+        _ => horn_rotation(&cross).as_quat().normalize(),
     };
     let translation = to_vec3(tc) - rotation * to_vec3(sc);
     let transform = RigidTransform { rotation, translation };
@@ -232,65 +233,6 @@ fn principal(cov: [[f64; 3]; 3], total: f64) -> (Degeneracy, [f64; 3]) {
         Degeneracy::None
     };
     (shape, axis)
-}
-
-/// Horn's rotation from the cross-covariance `s[a][b] = Σ w source'_a target'_b`: the
-/// eigenvector (w, x, y, z) of the largest eigenvalue of his 4x4 matrix.
-fn horn_rotation(s: &[[f64; 3]; 3]) -> Quat {
-    let [[xx, xy, xz], [yx, yy, yz], [zx, zy, zz]] = *s;
-    let n = [
-        [xx + yy + zz, yz - zy, zx - xz, xy - yx],
-        [yz - zy, xx - yy - zz, xy + yx, zx + xz],
-        [zx - xz, xy + yx, -xx + yy - zz, yz + zy],
-        [xy - yx, zx + xz, yz + zy, -xx - yy + zz],
-    ];
-    let (values, vectors) = symmetric_eigen(n);
-    let best = (0..4).max_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap_or(0);
-    let q = [vectors[0][best], vectors[1][best], vectors[2][best], vectors[3][best]];
-    Quat::from_xyzw(q[1] as f32, q[2] as f32, q[3] as f32, q[0] as f32).normalize()
-}
-
-/// Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations: the
-/// eigenvalues and the eigenvectors as the columns of the second matrix.
-fn symmetric_eigen<const N: usize>(mut a: [[f64; N]; N]) -> ([f64; N], [[f64; N]; N]) {
-    let mut v = [[0.0f64; N]; N];
-    for (i, row) in v.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
-    let scale: f64 = a.iter().flatten().map(|x| x * x).sum();
-    // Jacobi converges quadratically: a handful of sweeps reach f64 precision for N ≤ 4,
-    // and the cap only guards against non-finite input.
-    for _ in 0..50 {
-        let off: f64 = (0..N).flat_map(|p| (p + 1..N).map(move |q| (p, q))).map(|(p, q)| a[p][q] * a[p][q]).sum();
-        if off <= 1e-30 * scale || !off.is_finite() {
-            break;
-        }
-        for p in 0..N {
-            for q in p + 1..N {
-                if a[p][q] == 0.0 {
-                    continue;
-                }
-                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for row in a.iter_mut() {
-                    let (kp, kq) = (row[p], row[q]);
-                    row[p] = c * kp - s * kq;
-                    row[q] = s * kp + c * kq;
-                }
-                let (rp, rq) = (a[p], a[q]);
-                a[p] = std::array::from_fn(|k| c * rp[k] - s * rq[k]);
-                a[q] = std::array::from_fn(|k| s * rp[k] + c * rq[k]);
-                for row in v.iter_mut() {
-                    let (kp, kq) = (row[p], row[q]);
-                    row[p] = c * kp - s * kq;
-                    row[q] = s * kp + c * kq;
-                }
-            }
-        }
-    }
-    (std::array::from_fn(|i| a[i][i]), v)
 }
 
 /// The reliability of a raw marker from its distance `d` (metres) to the clean marker,
@@ -488,19 +430,6 @@ impl<'m> Normaliser<'m> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn jacobi_diagonalises_a_symmetric_matrix() {
-        let a = [[4.0, 1.0, 2.0, 0.5], [1.0, 3.0, 0.0, 1.0], [2.0, 0.0, 5.0, -1.0], [0.5, 1.0, -1.0, 2.0]];
-        let (values, vectors) = symmetric_eigen(a);
-        for k in 0..4 {
-            for r in 0..4 {
-                let av: f64 = (0..4).map(|c| a[r][c] * vectors[c][k]).sum();
-                assert!((av - values[k] * vectors[r][k]).abs() < 1e-12);
-            }
-        }
-        assert!((values.iter().sum::<f64>() - 14.0).abs() < 1e-12);
-    }
 
     #[test]
     fn reliability_follows_equation_3_5() {

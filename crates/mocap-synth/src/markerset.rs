@@ -81,6 +81,7 @@ assert_eq!(MarkerSet::from_json(bad, &rig).unwrap_err().to_string(), "marker `A`
 
 use crate::rig::{BodyPart, Rig};
 use glam::{DMat3, DQuat, DVec3};
+use mocap_core::rigid::horn_rotation;
 use mocap_core::{MarkerTake, Motion, Quat, Skeleton, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -781,58 +782,8 @@ fn rigid_fit(pairs: &[(DVec3, DVec3)]) -> (DQuat, DVec3) {
             }
         }
     }
-    let [[xx, xy, xz], [yx, yy, yz], [zx, zy, zz]] = s;
-    let n = [
-        [xx + yy + zz, yz - zy, zx - xz, xy - yx],
-        [yz - zy, xx - yy - zz, xy + yx, zx + xz],
-        [zx - xz, xy + yx, -xx + yy - zz, yz + zy],
-        [xy - yx, zx + xz, yz + zy, -xx - yy + zz],
-    ];
-    let [w, x, y, z] = top_eigenvector(n);
-    let q = DQuat::from_xyzw(x, y, z, w).normalize();
+    let q = horn_rotation(&s);
     (q, cb - q * ca)
-}
-
-/// The eigenvector of the largest eigenvalue of a symmetric 4×4 matrix (cyclic Jacobi).
-fn top_eigenvector(mut a: [[f64; 4]; 4]) -> [f64; 4] {
-    let mut v = [[0.0f64; 4]; 4];
-    for (i, row) in v.iter_mut().enumerate() {
-        row[i] = 1.0;
-    }
-    for _ in 0..64 {
-        let off: f64 = (0..4).map(|i| (0..4).filter(|&j| j != i).map(|j| a[i][j].powi(2)).sum::<f64>()).sum();
-        let scale: f64 = (0..4).map(|i| a[i][i].powi(2)).sum();
-        if off <= 1e-30 * scale.max(1e-300) {
-            break;
-        }
-        for p in 0..3 {
-            for q in p + 1..4 {
-                if a[p][q].abs() < 1e-300 {
-                    continue;
-                }
-                // Rotate rows/columns p, q so that a[p][q] becomes zero.
-                let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for row in a.iter_mut() {
-                    let (x, y) = (row[p], row[q]);
-                    row[p] = c * x - s * y;
-                    row[q] = s * x + c * y;
-                }
-                let (rp, rq) = (a[p], a[q]);
-                a[p] = std::array::from_fn(|k| c * rp[k] - s * rq[k]);
-                a[q] = std::array::from_fn(|k| s * rp[k] + c * rq[k]);
-                for row in v.iter_mut() {
-                    let (vp, vq) = (row[p], row[q]);
-                    row[p] = c * vp - s * vq;
-                    row[q] = s * vp + c * vq;
-                }
-            }
-        }
-    }
-    let top = (0..4).max_by(|&i, &j| a[i][i].total_cmp(&a[j][j])).expect("four eigenvalues");
-    [v[0][top], v[1][top], v[2][top], v[3][top]]
 }
 
 #[cfg(test)]
