@@ -5,16 +5,12 @@ use mocap_core::{Analog, AnalogChannel, Event, MarkerTake, ParamData, Vec3};
 use mocap_formats::c3d::{self, Storage};
 use mocap_formats::trc;
 use mocap_formats::{ReadOptions, WriteOptions};
+mod util;
+
 use std::path::PathBuf;
 
 fn testdata(dir: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata").join(dir);
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} not found (the shared test data is present in CI)", p.display());
-        None
-    }
+    util::shared(&format!("testdata/{dir}"))
 }
 
 fn read(path: &std::path::Path) -> mocap_formats::MarkerFile {

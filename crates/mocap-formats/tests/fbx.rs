@@ -8,34 +8,13 @@
 use mocap_core::{LengthUnit, MarkerTake, Motion, Skeleton, UpAxis, Vec3};
 use mocap_formats::{Error, ReadOptions, Scene, SkeletalFile, WriteOptions, amc, bvh, fbx};
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
+use util::{files, name, shared};
+
+mod util;
 
 /// Largest distance between two joint positions that are the same, in metres (0.1 mm).
 const TOLERANCE: f32 = 1e-4;
-
-fn shared(sub: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(sub);
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIPPED: {} is absent", dir.display());
-        None
-    }
-}
-
-fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.to_string_lossy().ends_with(ext))
-        .collect();
-    v.sort();
-    v
-}
-
-fn name(p: &Path) -> String {
-    p.file_name().unwrap().to_string_lossy().into_owned()
-}
 
 /// Every BVH and ASF/AMC take of the test data, read with our readers.
 fn sources(dir: &Path) -> Vec<(String, SkeletalFile)> {

@@ -6,6 +6,8 @@
 use glam::{Mat4, Quat as GQuat, Vec3 as GVec3};
 use mocap_core::{Joint, MarkerTake, Motion, Quat, Skeleton, UpAxis, Vec3};
 use mocap_formats::{Error, ReadOptions, Scene, SkeletalFile, WriteOptions, bvh, gltf};
+mod util;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -13,13 +15,7 @@ use std::process::Command;
 const TOLERANCE: f32 = 1e-4;
 
 fn testdata(dir: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata").join(dir);
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} not found (the shared test data is present in CI)", p.display());
-        None
-    }
+    util::shared(&format!("testdata/{dir}"))
 }
 
 fn files(dir: &str, extensions: &[&str]) -> Vec<PathBuf> {

@@ -7,30 +7,9 @@ use mocap_core::{LengthUnit, Motion, Skeleton, Vec3};
 use mocap_formats::{ReadOptions, SkeletalFile, WriteOptions, amc, bvh};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use util::{files, name, shared};
 
-fn shared(sub: &str) -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(sub);
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIPPED: {} is absent", dir.display());
-        None
-    }
-}
-
-fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.to_string_lossy().ends_with(ext))
-        .collect();
-    v.sort();
-    v
-}
-
-fn name(p: &Path) -> String {
-    p.file_name().unwrap().to_string_lossy().into_owned()
-}
+mod util;
 
 /// The ASF/AMC pairs of the test data.
 fn acclaim_pairs(dir: &Path) -> Vec<(PathBuf, PathBuf)> {
