@@ -1,0 +1,153 @@
+/*!
+The hand-written training loop of both per-frame networks (no `burn-train`: it pulls a
+terminal UI and system-metric crates). Adam, minibatches drawn with a seeded generator,
+inputs standardised with statistics of the training set.
+*/
+
+use crate::data::Examples;
+use crate::model::{ResidualMlp, ResidualMlpConfig, Standardiser, matrix, values};
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use std::time::Instant;
+
+/// What a network is trained to minimise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Loss {
+    /// Binary cross-entropy of `sigmoid(output)` against targets in [0, 1] (F_MR).
+    BinaryCrossEntropy,
+    /// Mean absolute error on standardised targets (Holden 2018 trains with L1).
+    L1,
+}
+
+/// Settings of a training run.
+#[derive(Config, Debug)]
+pub struct TrainingConfig {
+    /// Hidden units per layer.
+    #[config(default = 256)]
+    pub hidden: usize,
+    /// Residual blocks.
+    #[config(default = 2)]
+    pub blocks: usize,
+    /// Adam learning rate.
+    #[config(default = 1e-3)]
+    pub learning_rate: f64,
+    /// Examples per step.
+    #[config(default = 256)]
+    pub batch_size: usize,
+    /// Optimiser steps.
+    #[config(default = 1000)]
+    pub steps: usize,
+    /// Seed of the initialisation and the minibatch order.
+    #[config(default = 0)]
+    pub seed: u64,
+    /// The loss is recorded every this many steps (averaged over them).
+    #[config(default = 50)]
+    pub log_every: usize,
+}
+
+/// What a training run measured.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct TrainReport {
+    /// (step, mean training loss over the last `log_every` steps).
+    pub losses: Vec<(usize, f32)>,
+    /// Mean wall time of one optimiser step (forward, backward, update), milliseconds.
+    pub step_ms: f32,
+    /// Total wall time, seconds.
+    pub seconds: f32,
+    /// Trainable parameters.
+    pub parameters: usize,
+}
+
+/// A trained network with the input and target standardisations it was trained with.
+#[derive(Debug)]
+pub struct Trained {
+    /// The network (on a plain device: no autodiff).
+    pub model: ResidualMlp,
+    /// Input standardisation.
+    pub inputs: Standardiser,
+    /// Target standardisation (the identity for BCE).
+    pub targets: Standardiser,
+    /// What training measured.
+    pub report: TrainReport,
+}
+
+/// A small seeded generator (SplitMix64) for the minibatch draw; the order needs no quality
+/// beyond being reproducible.
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+}
+
+/// The loss of a batch.
+///
+/// # Shapes
+/// `output` and `target`: `[batch, width]`; returns `[1]`.
+pub fn loss(kind: Loss, output: Tensor<2>, target: Tensor<2>) -> Tensor<1> {
+    match kind {
+        // Numerically stable BCE on logits z: max(z, 0) - y z + log(1 + exp(-|z|)).
+        Loss::BinaryCrossEntropy => {
+            let z = output;
+            (z.clone().clamp_min(0.0) - target * z.clone() + z.abs().neg().exp().log1p()).mean()
+        }
+        Loss::L1 => (output - target).abs().mean(),
+    }
+}
+
+/// Trains a [`ResidualMlp`] on `train`.
+///
+/// # Panics
+/// If `train` is empty.
+pub fn train(train: &Examples, kind: Loss, config: &TrainingConfig) -> Trained {
+    assert!(!train.is_empty(), "no training examples");
+    let device = Device::flex();
+    let autodiff = device.clone().autodiff();
+    device.seed(config.seed);
+    let inputs = Standardiser::fit(&train.inputs, train.input_width);
+    let targets = match kind {
+        Loss::BinaryCrossEntropy => {
+            Standardiser { mean: vec![0.0; train.target_width], std: vec![1.0; train.target_width] }
+        }
+        Loss::L1 => Standardiser::fit(&train.targets, train.target_width),
+    };
+    let mut x_all = train.inputs.clone();
+    inputs.apply(&mut x_all);
+    let mut y_all = train.targets.clone();
+    targets.apply(&mut y_all);
+    let data = Examples { inputs: x_all, targets: y_all, ..train.clone() };
+
+    let mlp = ResidualMlpConfig::new(train.input_width, train.target_width)
+        .with_hidden(config.hidden)
+        .with_blocks(config.blocks);
+    let mut model = mlp.init(&autodiff);
+    let mut optimizer = AdamConfig::new().init();
+    let mut rng = SplitMix(config.seed ^ 0x5EED);
+    let mut report = TrainReport { parameters: model.num_params(), ..Default::default() };
+    let (mut acc, mut acc_n) = (0.0f32, 0usize);
+    let start = Instant::now();
+    for step in 1..=config.steps {
+        let indices: Vec<usize> =
+            (0..config.batch_size.min(data.len())).map(|_| (rng.next() % data.len() as u64) as usize).collect();
+        let (x, y) = data.gather(&indices);
+        let x = matrix(x, data.input_width, &autodiff); // [batch, input]
+        let y = matrix(y, data.target_width, &autodiff); // [batch, output]
+        let l = loss(kind, model.forward(x), y); // [1]
+        acc += values(l.clone().detach())[0];
+        acc_n += 1;
+        let grads = GradientsParams::from_grads(l.backward(), &model);
+        model = optimizer.step(config.learning_rate, model, grads);
+        if step % config.log_every.max(1) == 0 || step == config.steps {
+            report.losses.push((step, acc / acc_n as f32));
+            (acc, acc_n) = (0.0, 0);
+        }
+    }
+    report.seconds = start.elapsed().as_secs_f32();
+    report.step_ms = 1000.0 * report.seconds / config.steps.max(1) as f32;
+    Trained { model: model.valid(), inputs, targets, report }
+}
