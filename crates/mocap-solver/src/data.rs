@@ -102,12 +102,12 @@ pub fn global_joints(meta: &ShardMeta, take: &TakeRecord, frame: usize) -> Vec<(
     let n = meta.joint_parents.len();
     let local = &take.rotations[frame * n..(frame + 1) * n];
     let mut out: Vec<(Quat, Vec3)> = Vec::with_capacity(n);
-    for j in 0..n {
-        out.push(match meta.joint_parents[j] {
-            None => (local[j], take.root_translation[frame]),
+    for (j, (&rotation, parent)) in local.iter().zip(&meta.joint_parents).enumerate() {
+        out.push(match *parent {
+            None => (rotation, take.root_translation[frame]),
             Some(p) => {
                 let (pr, pp) = out[p];
-                (pr * local[j], pp + pr * take.skeleton_offsets[j])
+                (pr * rotation, pp + pr * take.skeleton_offsets[j])
             }
         });
     }

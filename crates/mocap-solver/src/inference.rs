@@ -161,8 +161,7 @@ pub fn score_reliability(net: &ReliabilityNet, examples: &Examples, constant: &[
         mae: 0.0,
         constant_mae: 0.0,
     };
-    for (f, (p_row, y_row)) in predicted.chunks(w).zip(examples.targets.chunks(w)).enumerate() {
-        let _ = f;
+    for (p_row, y_row) in predicted.chunks(w).zip(examples.targets.chunks(w)) {
         for k in 0..w {
             let (p, c, y) = (p_row[k], constant[k], y_row[k]);
             s.bce += bce(p, y) / n;
