@@ -1,9 +1,9 @@
-//! The `mocap` command: a thin shell over `mocap-formats` and `mocap-synth` (and, later,
-//! the solver).
+//! The `mocap` command: a thin shell over `mocap-formats`, `mocap-synth` and `mocap-solver`.
 //! Each subcommand lives in `cmd/`, rendering in `output.rs`; exit codes are decided here.
 
 mod cmd;
 mod output;
+mod plot;
 
 use clap::{Args, Parser, Subcommand};
 use mocap_core::{LengthUnit, UpAxis};
@@ -55,6 +55,31 @@ enum Command {
                             mocap synth --motions motions/ --asf-dir skeletons/ --markerset my_suit.json --out data/\n  \
                             mocap synth --motions motions/ --out look/ --subjects 5 --preview 3 --holden --sigma-s 0.2")]
     Synth(Box<cmd::synth::SynthArgs>),
+    /// Train the Holden 2018 baseline on synthetic shards (`mocap synth`).
+    ///
+    /// Cleans each 64-frame window of the training takes of outliers, trains the
+    /// marker-reliability network F_MR (for registration r2), registers every window to the
+    /// rest layout of the reference markers, and trains the per-frame residual network from
+    /// normalised markers and the marker configuration to global joint transforms. Writes a
+    /// model folder that `mocap eval --model` reads.
+    #[command(after_help = "Examples:\n  \
+                            mocap train --data data/ --out holden/ --minutes 60\n  \
+                            mocap train --data data/ --out small/ --hidden 256 --blocks 2 --steps 3000\n  \
+                            mocap train --data data/ --out o1r1/ --outliers o1 --registration r1")]
+    Train(Box<cmd::train::TrainArgs>),
+    /// Evaluate solvers on held-out synthetic takes, side by side on the same corrupted input.
+    ///
+    /// The test takes' raw markers are made afresh from their clean markers with Holden's
+    /// corruption at the paper's parameters (sigma_o 0.1, sigma_s 0.1, sigma_i 0.3 m), seeded,
+    /// so every solver sees the same input. Reports JPE (mm), JOE (degrees, global
+    /// rotations), MPE (mm), the share of frames whose mean marker error exceeds 30 mm, the
+    /// bone-length standard deviation and the joint jitter (acceleration error).
+    #[command(after_help = "Examples:\n  \
+                            mocap eval --data data/\n  \
+                            mocap eval --data data/ --model holden/ --baseline holden --report eval.md --plot hist.png\n  \
+                            mocap eval --data data/ --sweep occlusion --max-takes 60 --plot occlusion.png\n  \
+                            mocap eval --data data/ --grid --protocol ours --max-takes 60 --plot grid.png")]
+    Eval(Box<cmd::eval::EvalArgs>),
 }
 
 /// Overrides for what the input file declares.
@@ -116,6 +141,8 @@ fn main() -> ExitCode {
         Command::Info(args) => cmd::info::run(&args, cli.quiet),
         Command::Convert(args) => cmd::convert::run(&args, cli.quiet),
         Command::Synth(args) => cmd::synth::run(&args, cli.quiet),
+        Command::Train(args) => cmd::train::run(&args, cli.quiet),
+        Command::Eval(args) => cmd::eval::run(&args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -72,7 +72,7 @@ use rayon::prelude::*;
 pub const DEFAULT_THRESHOLD: f32 = 0.3;
 
 /// What to do with the outliers of a window.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum OutlierStrategy {
     /// O0: nothing; the markers pass through (missing ones at zero).
     None,

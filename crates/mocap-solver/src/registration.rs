@@ -246,16 +246,17 @@ pub fn marker_reliability(distance: f32) -> f32 {
 /// predicted above it (paper, section 3.4).
 pub const RELIABLE_THRESHOLD: f32 = 0.8;
 
-/// Predicts, for one frame of raw markers, how reliable each reference marker is (the
-/// paper's F_MR). Implemented by the trained network; R2 needs one.
-pub trait ReliabilityModel {
+/// Predicts, for each frame of a window of markers, how reliable each reference marker is
+/// (the paper's F_MR). Implemented by the trained network; R2 needs one. A whole window is
+/// asked at once so a network runs one batch, not one call per frame.
+pub trait ReliabilityModel: Sync {
     /// The reliability in [0, 1] of each reference marker, in the order of
-    /// [`ReferenceLayout::markers`], for one frame of raw markers in global coordinates.
+    /// [`ReferenceLayout::markers`], for each frame of markers in global coordinates.
     ///
     /// # Shapes
-    /// `frame_markers` and `valid` hold one entry per marker of the marker set; the result
-    /// one per reference marker.
-    fn reliabilities(&self, frame_markers: &[Vec3], valid: &[bool]) -> Vec<f32>;
+    /// `markers` and `valid` are frame-major (`frames * marker_count` entries); the result
+    /// is frame-major too: `frames * reference markers` values.
+    fn reliabilities(&self, markers: &[Vec3], valid: &[bool], marker_count: usize) -> Vec<f32>;
 }
 
 /// The reference markers and where they sit in the rest (T-pose) layout that normalised
@@ -386,10 +387,12 @@ impl<'m> Normaliser<'m> {
                 let mut reliable: Option<Candidate> = None;
                 // Before any window had a transform, the least unreliable frame stands in.
                 let mut least_unreliable: Option<(f32, Candidate)> = None;
+                let references = self.layout.markers.len();
+                let all = model.reliabilities(markers, valid, marker_count);
+                assert_eq!(all.len(), frames * references, "one reliability per frame and reference marker");
                 for f in 0..frames {
                     let Some(c) = self.candidate(f, &markers[frame(f)], &valid[frame(f)]) else { continue };
-                    let r = model.reliabilities(&markers[frame(f)], &valid[frame(f)]);
-                    assert_eq!(r.len(), self.layout.markers.len(), "one reliability per reference marker");
+                    let r = &all[f * references..(f + 1) * references];
                     let worst = r.iter().copied().fold(f32::INFINITY, f32::min);
                     if worst > threshold {
                         if reliable.as_ref().is_none_or(|b| c.transform.angle() < b.transform.angle()) {

@@ -403,8 +403,8 @@ fn kabsch_weights_exclude_points_and_degenerate_sets_are_flagged() {
 struct FlagModel;
 
 impl ReliabilityModel for FlagModel {
-    fn reliabilities(&self, frame_markers: &[Vec3], _valid: &[bool]) -> Vec<f32> {
-        vec![frame_markers[4].x; 4]
+    fn reliabilities(&self, markers: &[Vec3], _valid: &[bool], marker_count: usize) -> Vec<f32> {
+        markers.chunks(marker_count).flat_map(|frame| [frame[4].x; 4]).collect()
     }
 }
 

@@ -1,10 +1,13 @@
 //! One module per subcommand, each a short call into the library.
 
 pub mod convert;
+pub mod eval;
 pub mod info;
 pub mod synth;
+pub mod train;
 
 use anyhow::bail;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mocap_formats::{Contents, Error, Format, ReadOptions, Warnings};
 use std::path::Path;
 
@@ -43,4 +46,14 @@ pub fn print_warnings(path: &Path, warnings: &Warnings, quiet: bool) {
     for w in warnings.iter() {
         eprintln!("mocap: warning: {}: {w}", path.display());
     }
+}
+
+/// A progress bar on stderr (hidden with `--quiet`, and by indicatif when stderr is not a
+/// terminal) counting `what`.
+pub fn progress_bar(len: u64, what: &str, quiet: bool) -> ProgressBar {
+    let target = if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() };
+    let bar = ProgressBar::with_draw_target(Some(len), target);
+    let template = format!("{{msg:>10}} [{{bar:40}}] {{human_pos}}/{{human_len}} {what} ({{per_sec}}, {{eta}} left)");
+    bar.set_style(ProgressStyle::with_template(&template).expect("a valid template").progress_chars("=> "));
+    bar
 }

@@ -1,9 +1,9 @@
 //! `mocap synth`: synthetic training data from a motion library (mocap_synth::generate),
 //! written as training shards with a manifest, and optionally a few takes as files to look at.
 
+use super::progress_bar;
 use anyhow::{Context, bail};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use mocap_formats::{ReadOptions, Scene, SkeletalFile, WriteOptions};
 use mocap_synth::corruption::{CorruptionConfig, Events};
 use mocap_synth::gaps::GapStatistics;
@@ -640,14 +640,6 @@ struct Manifest<'a> {
     subjects: &'a [SubjectPlan],
     skipped: Vec<Skipped>,
     preview: Vec<String>,
-}
-
-fn progress_bar(len: u64, what: &str, quiet: bool) -> ProgressBar {
-    let target = if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() };
-    let bar = ProgressBar::with_draw_target(Some(len), target);
-    let template = format!("{{msg:>10}} [{{bar:40}}] {{human_pos}}/{{human_len}} {what} ({{per_sec}}, {{eta}} left)");
-    bar.set_style(ProgressStyle::with_template(&template).expect("a valid template").progress_chars("=> "));
-    bar
 }
 
 /// Prints reader warnings compactly: one line per kind of message (digits aside), with a

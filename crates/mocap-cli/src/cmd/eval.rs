@@ -1,0 +1,319 @@
+//! `mocap eval`: the evaluation harness (mocap_solver::eval) with tables, JSON, Markdown
+//! reports and plots.
+
+use super::progress_bar;
+use crate::plot;
+use anyhow::{Context, bail};
+use clap::{Args, ValueEnum};
+use mocap_solver::baseline::{HoldenModel, HoldenTraining, Stage};
+use mocap_solver::data::TakeSet;
+use mocap_solver::eval::{
+    EvalSettings, GridCell, GridSettings, HoldenSolver, Metrics, Protocol, Sweep, evaluate, grid, test_takes,
+};
+use mocap_solver::smoothing::SavitzkyGolay;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// Folder of shards (`mocap synth --out`); the test split is evaluated on (the
+    /// validation split if there is none), the train split is used by --grid.
+    #[arg(long, value_name = "DIR")]
+    pub data: PathBuf,
+    /// Model folder to evaluate (`mocap train --out`); default: the model shipped in the
+    /// binary.
+    #[arg(long, value_name = "DIR")]
+    pub model: Option<PathBuf>,
+    /// Also evaluate this baseline, side by side on the same corrupted input (the shipped
+    /// Holden 2018 model).
+    #[arg(long, value_enum)]
+    pub baseline: Option<Baseline>,
+    /// Corruption protocol: ours (reference markers corrupted too), paper (reference markers
+    /// kept clean), or both.
+    #[arg(long, value_enum, default_value = "both")]
+    pub protocol: ProtocolChoice,
+    /// Vary one corruption parameter and plot the error against it (paper Fig. 10, 11a).
+    #[arg(long, value_enum)]
+    pub sweep: Option<SweepChoice>,
+    /// The normalisation ablation (paper Table 4): train one reduced-size baseline per
+    /// outlier x registration strategy (O0/O1/O2 x R0/R1/R2) and evaluate each.
+    #[arg(long, conflicts_with = "sweep")]
+    pub grid: bool,
+    /// Training steps per grid cell.
+    #[arg(long, default_value_t = 3000, requires = "grid")]
+    pub grid_steps: usize,
+    /// Training takes per grid cell (spread over the train split).
+    #[arg(long, default_value_t = 400, requires = "grid")]
+    pub grid_takes: usize,
+    /// Evaluate at most this many test takes (spread over the split); default all.
+    #[arg(long, value_name = "N")]
+    pub max_takes: Option<usize>,
+    /// Turn off the Savitzky-Golay smoothing of the baseline's output.
+    #[arg(long)]
+    pub no_smoothing: bool,
+    /// Seed of the test corruption.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Print JSON instead of a Markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write the Markdown report to this file.
+    #[arg(long, value_name = "FILE")]
+    pub report: Option<PathBuf>,
+    /// Draw a PNG: error histograms (paper Fig. 8), the sweep's curves, or the grid.
+    #[arg(long, value_name = "FILE")]
+    pub plot: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum Baseline {
+    /// Holden 2018, the model shipped in the binary.
+    Holden,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ProtocolChoice {
+    Ours,
+    Paper,
+    Both,
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SweepChoice {
+    Occlusion,
+    Shift,
+    Intensity,
+    ReferenceShift,
+}
+
+impl SweepChoice {
+    fn sweep(self) -> Sweep {
+        match self {
+            SweepChoice::Occlusion => Sweep::Occlusion,
+            SweepChoice::Shift => Sweep::Shift,
+            SweepChoice::Intensity => Sweep::Intensity,
+            SweepChoice::ReferenceShift => Sweep::ReferenceShift,
+        }
+    }
+}
+
+/// One evaluated (solver, protocol, setting) row.
+#[derive(Serialize)]
+pub struct Row {
+    pub solver: String,
+    pub protocol: &'static str,
+    /// The swept value, for sweeps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value: Option<f32>,
+    pub metrics: Metrics,
+}
+
+#[derive(Serialize)]
+struct Report<'a> {
+    data: &'a Path,
+    seed: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sweep: Option<Sweep>,
+    rows: &'a [Row],
+    #[serde(skip_serializing_if = "<[GridCell]>::is_empty")]
+    grid: &'a [GridCell],
+}
+
+pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
+    for out in [&args.report, &args.plot].into_iter().flatten() {
+        if out == &args.data {
+            bail!("{}: refusing to overwrite the data folder", out.display());
+        }
+    }
+    let set = TakeSet::load_dir(&args.data).map_err(|e| anyhow::anyhow!(e))?;
+    let test = test_takes(&set, args.max_takes);
+    if test.is_empty() {
+        bail!("{}: no test or validation takes to evaluate on", args.data.display());
+    }
+    let mut solvers: Vec<(String, HoldenModel)> = Vec::new();
+    match &args.model {
+        Some(dir) => solvers.push((display_name(dir), HoldenModel::load(dir)?)),
+        None => solvers.push(("holden (shipped)".into(), HoldenModel::embedded()?)),
+    }
+    if let (Some(Baseline::Holden), Some(_)) = (args.baseline, &args.model) {
+        solvers.push(("holden (shipped)".into(), HoldenModel::embedded()?));
+    }
+    let protocols: &[Protocol] = match args.protocol {
+        ProtocolChoice::Ours => &[Protocol::Ours],
+        ProtocolChoice::Paper => &[Protocol::Paper],
+        ProtocolChoice::Both => &[Protocol::Ours, Protocol::Paper],
+    };
+    let sweep = args.sweep.map(SweepChoice::sweep);
+
+    let mut rows = Vec::new();
+    let mut cells = Vec::new();
+    if args.grid {
+        cells = run_grid(args, &set, &test, protocols[0], quiet)?;
+    } else {
+        let values: Vec<Option<f32>> = match sweep {
+            Some(s) => s.values().iter().map(|&v| Some(v)).collect(),
+            None => vec![None],
+        };
+        let total = (solvers.len() * protocols.len() * values.len() * test.len()) as u64;
+        let bar = progress_bar(total, "takes", quiet);
+        for (name, model) in &solvers {
+            let smoothing = if args.no_smoothing { None } else { model.card.smoothing };
+            let solver = HoldenSolver { model, smoothing };
+            for &protocol in protocols {
+                for &value in &values {
+                    let base = protocol.corruption();
+                    let corruption = match (sweep, value) {
+                        (Some(s), Some(v)) => s.apply(&base, v),
+                        _ => base,
+                    };
+                    bar.set_message(format!("{} {}", protocol.name(), value.map_or(String::new(), |v| v.to_string())));
+                    let offset = bar.position();
+                    let settings = EvalSettings { corruption, seed: args.seed };
+                    let metrics = evaluate(&solver, &set, &test, &settings, &|n| bar.set_position(offset + n as u64))?;
+                    rows.push(Row { solver: name.clone(), protocol: protocol.name(), value, metrics });
+                }
+            }
+        }
+        bar.finish_and_clear();
+    }
+
+    let markdown = markdown(args, sweep, &rows, &cells, smoothing_note(args, &solvers));
+    if args.json {
+        let report = Report { data: &args.data, seed: args.seed, sweep, rows: &rows, grid: &cells };
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{markdown}");
+    }
+    if let Some(path) = &args.report {
+        write_text_atomically(path, &markdown)?;
+    }
+    if let Some(path) = &args.plot {
+        if args.grid {
+            plot::grid(path, &cells)?;
+        } else if let Some(s) = sweep {
+            plot::sweep(path, s, &rows)?;
+        } else {
+            plot::histograms(path, &rows)?;
+        }
+    }
+    Ok(())
+}
+
+fn display_name(dir: &Path) -> String {
+    dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned())
+}
+
+fn smoothing_note(args: &EvalArgs, solvers: &[(String, HoldenModel)]) -> String {
+    if args.no_smoothing {
+        return "no smoothing".into();
+    }
+    match solvers.first().and_then(|(_, m)| m.card.smoothing) {
+        Some(SavitzkyGolay { half_width, order }) => {
+            format!("Savitzky-Golay smoothing ({} frames, order {order})", 2 * half_width + 1)
+        }
+        None => "no smoothing".into(),
+    }
+}
+
+fn run_grid(
+    args: &EvalArgs,
+    set: &TakeSet,
+    test: &[&mocap_synth::shard::TakeRecord],
+    protocol: Protocol,
+    quiet: bool,
+) -> anyhow::Result<Vec<GridCell>> {
+    let mut recipe = HoldenTraining::default();
+    recipe.network = recipe.network.with_hidden(256).with_blocks(2).with_steps(args.grid_steps);
+    recipe.reliability = recipe.reliability.with_steps(args.grid_steps.min(2000));
+    recipe.stride = 4;
+    let settings = GridSettings {
+        recipe,
+        train_takes: args.grid_takes,
+        eval: EvalSettings { corruption: protocol.corruption(), seed: args.seed },
+    };
+    let bar = progress_bar(9000, "permille of cells", quiet);
+    let mut cell = 0u64;
+    let mut last = String::new();
+    let cells = grid(set, test, &settings, &mut |code, stage, p| {
+        if code != last {
+            if !last.is_empty() {
+                cell += 1;
+            }
+            last = code.to_owned();
+        }
+        let name = match stage {
+            Stage::Cleaning => "outliers",
+            Stage::Reliability => "F_MR",
+            Stage::Examples => "register",
+            Stage::Network => "network",
+        };
+        bar.set_message(format!("{code} {name}"));
+        let within = if stage == Stage::Network { p.map_or(0.0, |p| p.done) } else { 0.0 };
+        bar.set_position(cell * 1000 + (1000.0 * within) as u64);
+    })?;
+    bar.finish_and_clear();
+    Ok(cells)
+}
+
+fn markdown(args: &EvalArgs, sweep: Option<Sweep>, rows: &[Row], cells: &[GridCell], smoothing: String) -> String {
+    let mut s = String::new();
+    let takes = rows.first().map(|r| r.metrics.takes).or(cells.first().map(|c| c.metrics.takes)).unwrap_or(0);
+    let frames = rows.first().map(|r| r.metrics.frames).or(cells.first().map(|c| c.metrics.frames)).unwrap_or(0);
+    let _ =
+        writeln!(s, "# Evaluation on {} ({takes} takes, {frames} frames, seed {})\n", args.data.display(), args.seed);
+    let header = "| JPE mm | JOE deg | MPE mm | frames > 30 mm | bone std mm | jitter m/s² |";
+    let rule = "|---:|---:|---:|---:|---:|---:|";
+    let metrics = |m: &Metrics| {
+        format!(
+            "| {:.1} | {:.2} | {:.1} | {:.1}% | {:.2} | {:.2} |",
+            m.jpe_mm,
+            m.joe_deg,
+            m.mpe_mm,
+            100.0 * m.artefact_share,
+            m.bone_std_mm,
+            m.jitter
+        )
+    };
+    if !cells.is_empty() {
+        let _ = writeln!(
+            s,
+            "Normalisation grid (paper Table 4): one reduced-size baseline (256 x 2) trained and tested per \
+             strategy pair, protocol {}, no smoothing.\n",
+            match args.protocol {
+                ProtocolChoice::Paper => "paper",
+                _ => "ours",
+            }
+        );
+        let _ = writeln!(s, "| normalisation | train s {header}\n|---|---:{rule}");
+        for c in cells {
+            let _ = writeln!(s, "| {} | {:.0} {}", c.code, c.train_seconds, metrics(&c.metrics));
+        }
+        return s;
+    }
+    let _ = writeln!(s, "Output: {smoothing}.\n");
+    match sweep {
+        Some(sw) => {
+            let _ = writeln!(s, "| solver | protocol | {} {header}\n|---|---|---:{rule}", sw.label());
+            for r in rows {
+                let _ =
+                    writeln!(s, "| {} | {} | {} {}", r.solver, r.protocol, r.value.unwrap_or(0.0), metrics(&r.metrics));
+            }
+        }
+        None => {
+            let _ = writeln!(s, "| solver | protocol {header}\n|---|---{rule}");
+            for r in rows {
+                let _ = writeln!(s, "| {} | {} {}", r.solver, r.protocol, metrics(&r.metrics));
+            }
+        }
+    }
+    s
+}
+
+/// Writes text to a temporary file beside `path`, then renames it into place.
+fn write_text_atomically(path: &Path, text: &str) -> anyhow::Result<()> {
+    let name = path.file_name().context("the report needs a file name")?.to_string_lossy();
+    let temporary = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    std::fs::write(&temporary, text).with_context(|| format!("{}: cannot write", temporary.display()))?;
+    std::fs::rename(&temporary, path).with_context(|| format!("{}: cannot rename into place", path.display()))
+}

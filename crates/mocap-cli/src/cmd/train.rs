@@ -1,0 +1,138 @@
+//! `mocap train`: trains the Holden 2018 baseline (and its F_MR for R2) on `mocap synth`
+//! shards and writes a model folder (mocap_solver::baseline).
+
+use super::progress_bar;
+use anyhow::{Context, bail};
+use clap::Args;
+use mocap_solver::baseline::{HoldenTraining, Stage, train_holden};
+use mocap_solver::data::TakeSet;
+use mocap_solver::normalise::RegistrationStrategy;
+use mocap_solver::outliers::OutlierStrategy;
+use std::path::{Path, PathBuf};
+
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Folder of training shards (`mocap synth --out`); the train split is used.
+    #[arg(long, value_name = "DIR")]
+    pub data: PathBuf,
+    /// Model folder to write (model.json, holden.bpk/.json, reliability.bpk/.json).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Replace an existing model folder.
+    #[arg(long)]
+    pub force: bool,
+    /// Stop after this many minutes of training the network, whatever --steps says (the
+    /// learning-rate decay follows the budget). 0: no limit.
+    #[arg(long, value_name = "MIN", default_value_t = 0.0)]
+    pub minutes: f64,
+    /// Optimiser steps of the baseline network.
+    #[arg(long, default_value_t = HoldenTraining::default().network.steps)]
+    pub steps: usize,
+    /// Optimiser steps of F_MR.
+    #[arg(long, default_value_t = HoldenTraining::default().reliability.steps)]
+    pub reliability_steps: usize,
+    /// Units per hidden layer (Holden 2018: 2048).
+    #[arg(long, default_value_t = HoldenTraining::default().network.hidden)]
+    pub hidden: usize,
+    /// Residual blocks (Holden 2018: 5 to 6).
+    #[arg(long, default_value_t = HoldenTraining::default().network.blocks)]
+    pub blocks: usize,
+    /// Examples per step.
+    #[arg(long, default_value_t = HoldenTraining::default().network.batch_size)]
+    pub batch: usize,
+    /// Every how many frames an example is cut.
+    #[arg(long, default_value_t = HoldenTraining::default().stride)]
+    pub stride: usize,
+    /// Outlier handling: o0 none, o1 mark missing, o2 replace (the paper's).
+    #[arg(long, value_name = "O", default_value = "o2", value_parser = parse_outliers)]
+    pub outliers: OutlierStrategy,
+    /// Registration: r0 none, r1 first frame, r2 F_MR-chosen frame (the paper's).
+    #[arg(long, value_name = "R", default_value = "r2", value_parser = parse_registration)]
+    pub registration: RegistrationStrategy,
+    /// Seed of the initialisation and minibatch order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
+
+pub fn parse_outliers(s: &str) -> Result<OutlierStrategy, String> {
+    match s.to_ascii_lowercase().as_str() {
+        "o0" | "none" => Ok(OutlierStrategy::None),
+        "o1" | "missing" => Ok(OutlierStrategy::MarkMissing),
+        "o2" | "replace" => Ok(OutlierStrategy::Replace),
+        _ => Err(format!("{s:?}: expected o0, o1 or o2")),
+    }
+}
+
+pub fn parse_registration(s: &str) -> Result<RegistrationStrategy, String> {
+    match s.to_ascii_lowercase().as_str() {
+        "r0" | "none" => Ok(RegistrationStrategy::None),
+        "r1" | "first" => Ok(RegistrationStrategy::FirstFrame),
+        "r2" | "reliable" => Ok(RegistrationStrategy::Reliable),
+        _ => Err(format!("{s:?}: expected r0, r1 or r2")),
+    }
+}
+
+pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
+    if args.out.exists() && !args.force {
+        bail!("{}: already exists (pass --force to replace it)", args.out.display());
+    }
+    let set = TakeSet::load_dir(&args.data).map_err(|e| anyhow::anyhow!(e))?;
+    let mut recipe = HoldenTraining::default();
+    recipe.normalisation.outliers = args.outliers;
+    recipe.normalisation.registration = args.registration;
+    recipe.stride = args.stride;
+    recipe.reliability = recipe.reliability.with_steps(args.reliability_steps).with_seed(args.seed);
+    recipe.network = recipe
+        .network
+        .with_steps(args.steps)
+        .with_hidden(args.hidden)
+        .with_blocks(args.blocks)
+        .with_batch_size(args.batch)
+        .with_max_seconds(60.0 * args.minutes)
+        .with_seed(args.seed);
+
+    let bar = progress_bar(1000, "permille", quiet);
+    let (model, report) = train_holden(&set, &recipe, &mut |stage, progress| {
+        let name = match stage {
+            Stage::Cleaning => "outliers",
+            Stage::Reliability => "F_MR",
+            Stage::Examples => "register",
+            Stage::Network => "network",
+        };
+        bar.set_message(name);
+        match progress {
+            Some(p) => {
+                bar.set_position((1000.0 * p.done) as u64);
+                bar.set_message(format!("{name} {:.3}", p.loss));
+            }
+            None => bar.set_position(0),
+        }
+    })?;
+    bar.finish_and_clear();
+    write_model_dir(&args.out, |dir| model.save(dir).map_err(anyhow::Error::from))?;
+    if !quiet {
+        eprintln!(
+            "trained on {} takes, {} examples: {} steps in {:.0} s ({:.1} ms/step), final loss {:.4}; wrote {}",
+            report.takes,
+            report.examples,
+            report.network.steps,
+            report.network.seconds,
+            report.network.step_ms,
+            report.network.losses.last().map_or(f32::NAN, |l| l.1),
+            args.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes a model folder next to `out` and renames it into place, so a crash never leaves
+/// half a model (an older `out` is replaced only once the new one is complete).
+fn write_model_dir(out: &Path, write: impl FnOnce(&Path) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let name = out.file_name().context("the model folder needs a name")?.to_string_lossy();
+    let temporary = out.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
+    write(&temporary)?;
+    if out.exists() {
+        std::fs::remove_dir_all(out).with_context(|| format!("{}: cannot replace", out.display()))?;
+    }
+    std::fs::rename(&temporary, out).with_context(|| format!("{}: cannot rename into place", out.display()))
+}

@@ -1,0 +1,406 @@
+/*!
+The Holden 2018 baseline as a whole: training it (with its F_MR when registration is R2) on
+synthetic takes, saving and loading the model, and solving a take.
+
+A model is a folder:
+- `model.json`: the [`ModelCard`] (marker and joint names, reference layout, normalisation,
+  smoothing, what training measured);
+- `holden.bpk` + `holden.json`: the per-frame network and its standardisations;
+- `reliability.bpk` + `reliability.json`: F_MR, present when the normalisation uses R2.
+
+Solving runs the normalisation of [`crate::normalise`], the network per frame, maps its
+output back to global coordinates, optionally smooths it over time (Savitzky-Golay), and
+orthogonalises the rotation matrices (SVD) before taking local rotations.
+*/
+
+use crate::data::{
+    Examples, TakeSet, clean_takes, holden_examples, holden_features, reliability_examples, rest_markers,
+};
+use crate::inference::{HoldenNet, ModelError, Network, ReliabilityNet, local_rotations, orthogonalise};
+use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, clean_take, register_take};
+use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
+use crate::smoothing::SavitzkyGolay;
+use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
+use mocap_core::{Quat, Vec3};
+use mocap_synth::shard::{Split, TakeRecord};
+use std::path::Path;
+
+/// The `kind` of a Holden-baseline [`ModelCard`].
+pub const KIND: &str = "holden2018";
+
+/// What a model folder's `model.json` says.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ModelCard {
+    /// Which solver ([`KIND`]).
+    pub kind: String,
+    /// Marker names, in the order the network takes them.
+    pub marker_names: Vec<String>,
+    /// Joint names, in the order the network predicts them.
+    pub joint_names: Vec<String>,
+    /// Parent of each joint.
+    pub joint_parents: Vec<Option<usize>>,
+    /// Indices of the reference markers.
+    pub reference_markers: Vec<usize>,
+    /// Their rest layout, metres.
+    pub reference_rest: Vec<[f32; 3]>,
+    /// How markers are normalised.
+    pub normalisation: Normalisation,
+    /// The default temporal smoothing of the output (`None`: per-frame output as is).
+    pub smoothing: Option<SavitzkyGolay>,
+    /// What training measured.
+    pub training: serde_json::Value,
+}
+
+impl ModelCard {
+    /// The reference layout registration fits to.
+    pub fn layout(&self) -> ReferenceLayout {
+        ReferenceLayout {
+            markers: self.reference_markers.clone(),
+            rest: self.reference_rest.iter().map(|&p| Vec3::from_array(p)).collect(),
+        }
+    }
+}
+
+/// A trained Holden baseline.
+#[derive(Debug)]
+pub struct HoldenModel {
+    /// Names, layout, normalisation.
+    pub card: ModelCard,
+    /// The per-frame network.
+    pub net: HoldenNet,
+    /// F_MR (for R2).
+    pub reliability: Option<ReliabilityNet>,
+}
+
+/// A solved take, frame-major (`frame * joints + joint`), in global coordinates.
+#[derive(Clone, Debug)]
+pub struct SolvedTake {
+    /// Joint count.
+    pub joints: usize,
+    /// Global joint rotations.
+    pub global_rotations: Vec<Quat>,
+    /// Global joint positions, metres.
+    pub positions: Vec<Vec3>,
+    /// Local joint rotations (relative to the parent).
+    pub local_rotations: Vec<Quat>,
+    /// How each window was registered.
+    pub registration: Vec<FrameChoice>,
+}
+
+impl HoldenModel {
+    /// Saves the model folder (created if needed).
+    ///
+    /// # Errors
+    /// If a file cannot be written.
+    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_owned(), source })?;
+        let card = dir.join("model.json");
+        let json = serde_json::to_string_pretty(&self.card).expect("a model card serialises");
+        std::fs::write(&card, json).map_err(|source| ModelError::Io { path: card, source })?;
+        self.net.0.save(&dir.join("holden"))?;
+        if let Some(r) = &self.reliability {
+            r.0.save(&dir.join("reliability"))?;
+        }
+        Ok(())
+    }
+
+    /// Loads a model folder written by [`HoldenModel::save`].
+    ///
+    /// # Errors
+    /// If a file is missing or malformed, or the card is not a Holden model's.
+    pub fn load(dir: &Path) -> Result<HoldenModel, ModelError> {
+        let path = dir.join("model.json");
+        let json = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
+        let card = parse_card(&json, &path)?;
+        let net = HoldenNet(Network::load(&dir.join("holden"))?);
+        let reliability = if dir.join("reliability.json").exists() {
+            Some(ReliabilityNet(Network::load(&dir.join("reliability"))?))
+        } else {
+            None
+        };
+        HoldenModel::checked(card, net, reliability)
+    }
+
+    /// The model shipped inside the binary (trained on the shared motions; its card says how).
+    ///
+    /// # Errors
+    /// Never for a correctly built crate; the bytes are checked like a folder's.
+    pub fn embedded() -> Result<HoldenModel, ModelError> {
+        let card = parse_card(include_str!("../assets/holden/model.json"), Path::new("embedded/model.json"))?;
+        let net = HoldenNet(Network::from_static(
+            include_str!("../assets/holden/holden.json"),
+            include_bytes!("../assets/holden/holden.bpk"),
+            "embedded/holden",
+        )?);
+        let reliability = ReliabilityNet(Network::from_static(
+            include_str!("../assets/holden/reliability.json"),
+            include_bytes!("../assets/holden/reliability.bpk"),
+            "embedded/reliability",
+        )?);
+        HoldenModel::checked(card, net, Some(reliability))
+    }
+
+    fn checked(
+        card: ModelCard,
+        net: HoldenNet,
+        reliability: Option<ReliabilityNet>,
+    ) -> Result<HoldenModel, ModelError> {
+        let (m, j) = (card.marker_names.len(), card.joint_names.len());
+        let bad = |what: String| Err(ModelError::Incompatible(what));
+        if net.0.input_width() != 7 * m || net.0.output_width() != 12 * j {
+            return bad(format!(
+                "the network takes {} inputs and gives {} outputs; {m} markers and {j} joints need {} and {}",
+                net.0.input_width(),
+                net.0.output_width(),
+                7 * m,
+                12 * j
+            ));
+        }
+        if card.normalisation.registration == RegistrationStrategy::Reliable && reliability.is_none() {
+            return bad("the model registers with R2 but has no reliability network (reliability.bpk)".into());
+        }
+        if let Some(r) = &reliability
+            && (r.0.input_width() != 4 * m || r.0.output_width() != card.reference_markers.len())
+        {
+            return bad("the reliability network does not fit the marker set".into());
+        }
+        Ok(HoldenModel { card, net, reliability })
+    }
+
+    /// Solves a take: `markers` and `valid` frame-major over the model's markers, `rest` the
+    /// marker configuration (each marker's rest-pose position), `smoothing` over time.
+    ///
+    /// # Errors
+    /// If the shapes do not fit the model.
+    pub fn solve(
+        &self,
+        markers: &[Vec3],
+        valid: &[bool],
+        rest: &[Vec3],
+        smoothing: Option<SavitzkyGolay>,
+    ) -> Result<SolvedTake, ModelError> {
+        let (m, j) = (self.card.marker_names.len(), self.card.joint_names.len());
+        if markers.len() != valid.len() || !markers.len().is_multiple_of(m) || rest.len() != m {
+            return Err(ModelError::Incompatible(format!(
+                "the model solves {m} markers; got {} positions, {} flags and {} rest positions",
+                markers.len(),
+                valid.len(),
+                rest.len()
+            )));
+        }
+        let frames = markers.len() / m;
+        let layout = self.card.layout();
+        let reliability = self.reliability.as_ref().map(|r| r as &dyn ReliabilityModel);
+        let windows = clean_take(markers, valid, m, &self.card.normalisation);
+        let inputs = RegistrationInputs { layout: &layout, reliability };
+        let local = register_take(windows, m, self.card.normalisation.registration, inputs)
+            .map_err(|e| ModelError::Incompatible(e.to_string()))?;
+
+        let mut features = Vec::with_capacity(frames * 7 * m);
+        for w in &local {
+            let span = &w.cleaned.span;
+            for f in span.owned.clone() {
+                let cells = (f - span.frames.start) * m..(f - span.frames.start + 1) * m;
+                features.extend(holden_features(
+                    &w.local.markers[cells.clone()],
+                    &w.cleaned.cleaned.valid[cells],
+                    rest,
+                ));
+            }
+        }
+        let mut outputs = Vec::with_capacity(frames * 12 * j);
+        for chunk in features.chunks(4096 * 7 * m) {
+            outputs.extend(self.net.0.predict(chunk));
+        }
+        // Back to global coordinates before anything mixes frames of different windows.
+        for w in &local {
+            let inverse = w.local.transform.inverse();
+            let r = glam::Mat3::from_quat(inverse.rotation);
+            for f in w.cleaned.span.owned.clone() {
+                for joint in outputs[f * 12 * j..(f + 1) * 12 * j].chunks_mut(12) {
+                    let rows = glam::Mat3::from_cols_array(&joint[..9].try_into().expect("9 values")).transpose();
+                    let global = (r * rows).transpose().to_cols_array();
+                    joint[..9].copy_from_slice(&global);
+                    let p = inverse.apply(Vec3::new(joint[9], joint[10], joint[11]));
+                    joint[9..].copy_from_slice(&p.to_array());
+                }
+            }
+        }
+        if let Some(filter) = smoothing {
+            filter.apply(&mut outputs, 12 * j);
+        }
+        let mut solved = SolvedTake {
+            joints: j,
+            global_rotations: Vec::with_capacity(frames * j),
+            positions: Vec::with_capacity(frames * j),
+            local_rotations: Vec::with_capacity(frames * j),
+            registration: local.iter().map(|w| w.local.choice).collect(),
+        };
+        for row in outputs.chunks(12 * j) {
+            let global: Vec<Quat> = row.chunks(12).map(orthogonalise).collect();
+            solved.local_rotations.extend(local_rotations(&global, &self.card.joint_parents));
+            solved.positions.extend(row.chunks(12).map(|v| Vec3::new(v[9], v[10], v[11])));
+            solved.global_rotations.extend(global);
+        }
+        Ok(solved)
+    }
+
+    /// Solves a synthetic take with its own marker configuration.
+    ///
+    /// # Errors
+    /// If the take does not fit the model.
+    pub fn solve_take(
+        &self,
+        set: &TakeSet,
+        take: &TakeRecord,
+        markers: &[Vec3],
+        valid: &[bool],
+        smoothing: Option<SavitzkyGolay>,
+    ) -> Result<SolvedTake, ModelError> {
+        self.solve(markers, valid, &rest_markers(&set.meta, take), smoothing)
+    }
+}
+
+fn parse_card(json: &str, path: &Path) -> Result<ModelCard, ModelError> {
+    let card: ModelCard =
+        serde_json::from_str(json).map_err(|e| ModelError::Json { path: path.to_owned(), message: e.to_string() })?;
+    if card.kind != KIND {
+        return Err(ModelError::Incompatible(format!(
+            "{}: a {:?} model, not a Holden baseline ({KIND:?})",
+            path.display(),
+            card.kind
+        )));
+    }
+    Ok(card)
+}
+
+/// How to train a baseline.
+#[derive(Clone, Debug)]
+pub struct HoldenTraining {
+    /// The normalisation it is trained (and later solved) with.
+    pub normalisation: Normalisation,
+    /// F_MR's training run (used when the registration is R2).
+    pub reliability: TrainingConfig,
+    /// The baseline network's training run.
+    pub network: TrainingConfig,
+    /// Every how many frames of a take an example is cut.
+    pub stride: usize,
+    /// The smoothing saved as the model's default.
+    pub smoothing: Option<SavitzkyGolay>,
+}
+
+impl Default for HoldenTraining {
+    /// The shipped model's recipe, scaled to this project's CPU budget: F_MR 256 x 2, the
+    /// baseline 512 x 3 (Holden: 2048 x 5-6), every 2nd frame.
+    fn default() -> Self {
+        HoldenTraining {
+            normalisation: Normalisation::default(),
+            reliability: TrainingConfig::new().with_hidden(256).with_blocks(2).with_steps(4000).with_log_every(100),
+            network: TrainingConfig::new()
+                .with_hidden(512)
+                .with_blocks(3)
+                .with_steps(100_000)
+                .with_learning_rate(1e-3)
+                .with_final_learning_rate(5e-5)
+                .with_log_every(200),
+            stride: 2,
+            smoothing: Some(SavitzkyGolay::default()),
+        }
+    }
+}
+
+/// A stage of [`train_holden`], for progress display.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// Outlier handling of the training takes.
+    Cleaning,
+    /// Training F_MR.
+    Reliability,
+    /// Registering the windows and cutting the baseline's examples.
+    Examples,
+    /// Training the baseline network.
+    Network,
+}
+
+/// What [`train_holden`] measured.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct HoldenTrainingReport {
+    /// Training takes and the examples cut from them.
+    pub takes: usize,
+    /// Baseline examples.
+    pub examples: usize,
+    /// Seconds spent on outlier handling and registration.
+    pub preparation_seconds: f32,
+    /// F_MR's run (absent without R2).
+    pub reliability: Option<TrainReport>,
+    /// The baseline's run.
+    pub network: TrainReport,
+}
+
+/// Trains a baseline (and its F_MR for R2) on the training split of `set`.
+///
+/// # Errors
+/// If the set has no training takes.
+pub fn train_holden(
+    set: &TakeSet,
+    recipe: &HoldenTraining,
+    progress: &mut dyn FnMut(Stage, Option<Progress>),
+) -> Result<(HoldenModel, HoldenTrainingReport), ModelError> {
+    let takes = set.split(Split::Train);
+    if takes.is_empty() {
+        return Err(ModelError::Incompatible("the data holds no training takes".into()));
+    }
+    let start = std::time::Instant::now();
+    progress(Stage::Cleaning, None);
+    let cleaned = clean_takes(set, &takes, &recipe.normalisation);
+    let mut preparation = start.elapsed().as_secs_f32();
+
+    let reliability = if recipe.normalisation.registration == RegistrationStrategy::Reliable {
+        progress(Stage::Reliability, None);
+        let examples = reliability_examples(set, &takes, &cleaned, recipe.stride);
+        let trained = train(&examples, Loss::BinaryCrossEntropy, &recipe.reliability, &mut |p| {
+            progress(Stage::Reliability, Some(p))
+        });
+        let report = trained.report.clone();
+        Some((ReliabilityNet(Network::new(trained, recipe.reliability.hidden, recipe.reliability.blocks)), report))
+    } else {
+        None
+    };
+
+    progress(Stage::Examples, None);
+    let t = std::time::Instant::now();
+    let reliability_model = reliability.as_ref().map(|(r, _)| r as &dyn ReliabilityModel);
+    let examples: Examples =
+        holden_examples(set, &takes, cleaned, recipe.normalisation.registration, reliability_model, recipe.stride)
+            .map_err(|e| ModelError::Incompatible(e.to_string()))?;
+    preparation += t.elapsed().as_secs_f32();
+
+    let trained = train(&examples, Loss::L1, &recipe.network, &mut |p| progress(Stage::Network, Some(p)));
+    let report = HoldenTrainingReport {
+        takes: takes.len(),
+        examples: examples.len(),
+        preparation_seconds: preparation,
+        reliability: reliability.as_ref().map(|(_, r)| r.clone()),
+        network: trained.report.clone(),
+    };
+    let net = HoldenNet(Network::new(trained, recipe.network.hidden, recipe.network.blocks));
+    let layout = set.reference_layout();
+    let card = ModelCard {
+        kind: KIND.into(),
+        marker_names: set.meta.marker_names.clone(),
+        joint_names: set.meta.joint_names.clone(),
+        joint_parents: set.meta.joint_parents.clone(),
+        reference_markers: layout.markers,
+        reference_rest: layout.rest.iter().map(|p| p.to_array()).collect(),
+        normalisation: recipe.normalisation,
+        smoothing: recipe.smoothing,
+        training: serde_json::json!({
+            "network": { "hidden": recipe.network.hidden, "blocks": recipe.network.blocks,
+                         "batch_size": recipe.network.batch_size, "learning_rate": recipe.network.learning_rate,
+                         "final_learning_rate": recipe.network.final_learning_rate },
+            "stride": recipe.stride,
+            "report": &report,
+        }),
+    };
+    Ok((HoldenModel { card, net, reliability: reliability.map(|(r, _)| r) }, report))
+}

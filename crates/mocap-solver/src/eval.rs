@@ -1,0 +1,365 @@
+/*!
+The evaluation harness: every accuracy figure this project reports comes from here.
+
+A [`Solver`] (the Holden baseline today; MoCap-Solver's network next) solves held-out
+synthetic takes whose raw markers are made afresh from their clean markers by one seeded
+corruption, so every solver sees exactly the same input. Predictions are compared with the
+takes' ground truth by the metrics of [`crate::metrics`], pooled over all frames
+([`Metrics`]).
+
+# Protocols
+- [`Protocol::Ours`]: Holden's corruption with the paper's parameters (sigma_o = 0.1,
+  sigma_s = 0.1, sigma_i = 0.3 m) on every marker, the reference markers included: no
+  oracle.
+- [`Protocol::Paper`]: the same, but the reference markers are never occluded or shifted,
+  as the released MoCap-Solver evaluation effectively has it (its registration sees clean
+  reference markers).
+
+Sweeps ([`Sweep`]) vary one corruption parameter around the protocol's (Fig. 10 and 11a
+of the paper); the normalisation grid ([`grid`]) trains and evaluates one reduced-size
+baseline per O x R strategy pair (Table 4).
+*/
+
+use crate::baseline::{HoldenModel, HoldenTraining, Stage, train_holden};
+use crate::data::{TakeSet, global_joints, skin_markers};
+use crate::inference::ModelError;
+use crate::metrics::{artefact_share, bone_length_std_mm, jitter, joe_deg, jpe_mm, mpe_mm};
+use crate::normalise::{Normalisation, RegistrationStrategy};
+use crate::outliers::OutlierStrategy;
+use crate::smoothing::SavitzkyGolay;
+use crate::training::Progress;
+use mocap_core::{Quat, Vec3};
+use mocap_synth::corruption::{CleanMarkers, CorruptionConfig, Corruptor, neighbours_from_rest};
+use mocap_synth::shard::{Split, TakeRecord};
+use rand::SeedableRng;
+use rand::rngs::ChaCha8Rng;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The paper's line for an unacceptable artefact: a frame whose mean marker error exceeds
+/// 30 mm.
+pub const ARTEFACT_THRESHOLD: f32 = 0.03;
+
+/// How test takes are corrupted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Protocol {
+    /// Every marker corrupted, the reference markers included.
+    Ours,
+    /// Reference markers kept clean.
+    Paper,
+}
+
+impl Protocol {
+    /// The corruption of the protocol: Holden's function with the paper's parameters.
+    pub fn corruption(self) -> CorruptionConfig {
+        let mut config = CorruptionConfig::holden();
+        if self == Protocol::Paper {
+            config.reference.sigma_o = Some(0.0);
+            config.reference.sigma_s = Some(0.0);
+        }
+        config
+    }
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Ours => "ours",
+            Protocol::Paper => "paper",
+        }
+    }
+}
+
+/// The parameter a sweep varies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Sweep {
+    /// sigma_o, the occlusion probability scale.
+    Occlusion,
+    /// sigma_s, the shift probability scale.
+    Shift,
+    /// sigma_i, the shift magnitude (metres).
+    Intensity,
+    /// sigma_s of the reference markers alone.
+    ReferenceShift,
+}
+
+impl Sweep {
+    /// The values swept.
+    pub fn values(self) -> &'static [f32] {
+        match self {
+            Sweep::Occlusion | Sweep::Shift | Sweep::ReferenceShift => &[0.0, 0.05, 0.1, 0.15, 0.2, 0.25],
+            Sweep::Intensity => &[0.1, 0.2, 0.3, 0.4, 0.5],
+        }
+    }
+
+    /// The corruption at one value of the sweep, the rest as `base`.
+    pub fn apply(self, base: &CorruptionConfig, value: f32) -> CorruptionConfig {
+        let mut c = base.clone();
+        match self {
+            Sweep::Occlusion => {
+                c.sigma_o = value;
+            }
+            Sweep::Shift => c.sigma_s = value,
+            Sweep::Intensity => c.sigma_i = value,
+            Sweep::ReferenceShift => c.reference.sigma_s = Some(value),
+        }
+        c
+    }
+
+    /// The parameter's name as the paper writes it.
+    pub fn label(self) -> &'static str {
+        match self {
+            Sweep::Occlusion => "sigma_o (occlusion)",
+            Sweep::Shift => "sigma_s (shift)",
+            Sweep::Intensity => "sigma_i (shift intensity, m)",
+            Sweep::ReferenceShift => "sigma_s of the reference markers",
+        }
+    }
+}
+
+/// Something that solves a take into global joint transforms and markers.
+pub trait Solver: Sync {
+    /// Solves raw markers with the take's marker configuration; returns per frame the global
+    /// joint rotations and positions (frame-major).
+    ///
+    /// # Errors
+    /// If the take does not fit the solver.
+    fn solve(
+        &self,
+        set: &TakeSet,
+        take: &TakeRecord,
+        raw: &[Vec3],
+        valid: &[bool],
+    ) -> Result<(Vec<Quat>, Vec<Vec3>), ModelError>;
+}
+
+/// The Holden baseline with its smoothing choice.
+pub struct HoldenSolver<'a> {
+    /// The model.
+    pub model: &'a HoldenModel,
+    /// Temporal smoothing of its output.
+    pub smoothing: Option<SavitzkyGolay>,
+}
+
+impl Solver for HoldenSolver<'_> {
+    fn solve(
+        &self,
+        set: &TakeSet,
+        take: &TakeRecord,
+        raw: &[Vec3],
+        valid: &[bool],
+    ) -> Result<(Vec<Quat>, Vec<Vec3>), ModelError> {
+        let solved = self.model.solve_take(set, take, raw, valid, self.smoothing)?;
+        Ok((solved.global_rotations, solved.positions))
+    }
+}
+
+/// Metrics pooled over every frame evaluated.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct Metrics {
+    /// Takes evaluated.
+    pub takes: usize,
+    /// Frames evaluated.
+    pub frames: usize,
+    /// Joint position error, mm.
+    pub jpe_mm: f32,
+    /// Joint orientation error (global rotations), degrees.
+    pub joe_deg: f32,
+    /// Marker position error, mm (markers skinned from the predicted joints with the take's
+    /// marker configuration).
+    pub mpe_mm: f32,
+    /// Share of frames whose mean marker error exceeds 30 mm.
+    pub artefact_share: f32,
+    /// Mean over takes of the bone-length standard deviation, mm.
+    pub bone_std_mm: f32,
+    /// Joint acceleration error, m/s².
+    pub jitter: f32,
+    /// Per frame: the mean marker error, mm (for histograms).
+    #[serde(skip)]
+    pub frame_mpe_mm: Vec<f32>,
+    /// Per frame: the mean joint error, mm (for histograms).
+    #[serde(skip)]
+    pub frame_jpe_mm: Vec<f32>,
+}
+
+/// Settings of one evaluation.
+#[derive(Clone, Debug)]
+pub struct EvalSettings {
+    /// The corruption of the test takes.
+    pub corruption: CorruptionConfig,
+    /// Seed of the corruption.
+    pub seed: u64,
+}
+
+/// The raw markers of a take under `settings` (same for every solver).
+pub fn corrupt_take(
+    set: &TakeSet,
+    take: &TakeRecord,
+    settings: &EvalSettings,
+) -> Result<(Vec<Vec3>, Vec<bool>), ModelError> {
+    let m = set.marker_count();
+    let corruptor = Corruptor::new(settings.corruption.clone()).map_err(|e| ModelError::Incompatible(e.to_string()))?;
+    let references = set.reference_markers();
+    let neighbours = neighbours_from_rest(&crate::data::rest_markers(&set.meta, take), 4);
+    let clean = CleanMarkers {
+        positions: &take.clean,
+        marker_count: m,
+        frame_rate: f64::from(take.frame_rate),
+        reference: &references,
+        neighbours: &neighbours,
+    };
+    let key = take
+        .name
+        .bytes()
+        .fold(settings.seed ^ 0xE7A1, |h, b| h.rotate_left(5) ^ u64::from(b))
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let corrupted = corruptor
+        .corrupt(&clean, &mut ChaCha8Rng::seed_from_u64(key ^ u64::from(take.mirrored)))
+        .map_err(|e| ModelError::Incompatible(e.to_string()))?;
+    Ok((corrupted.positions, corrupted.valid))
+}
+
+/// Evaluates `solver` on `takes`, calling `progress` with the number of takes done.
+///
+/// # Errors
+/// If a take cannot be corrupted or solved.
+pub fn evaluate(
+    solver: &dyn Solver,
+    set: &TakeSet,
+    takes: &[&TakeRecord],
+    settings: &EvalSettings,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<Metrics, ModelError> {
+    let (m, j) = (set.marker_count(), set.joint_count());
+    let done = AtomicUsize::new(0);
+    let per_take: Vec<Metrics> = takes
+        .par_iter()
+        .map(|take| {
+            let (raw, valid) = corrupt_take(set, take, settings)?;
+            let (rotations, positions) = solver.solve(set, take, &raw, &valid)?;
+            let frames = take.frames();
+            let (mut gt_r, mut gt_p) = (Vec::with_capacity(frames * j), Vec::with_capacity(frames * j));
+            for f in 0..frames {
+                for (r, p) in global_joints(&set.meta, take, f) {
+                    gt_r.push(r);
+                    gt_p.push(p);
+                }
+            }
+            let markers = skin_markers(take, &rotations, &positions, j);
+            let metrics = Metrics {
+                takes: 1,
+                frames,
+                jpe_mm: jpe_mm(&positions, &gt_p),
+                joe_deg: joe_deg(&rotations, &gt_r),
+                mpe_mm: mpe_mm(&markers, &take.clean),
+                artefact_share: artefact_share(&markers, &take.clean, m, ARTEFACT_THRESHOLD),
+                bone_std_mm: bone_length_std_mm(&positions, &set.meta.joint_parents),
+                jitter: jitter(&positions, &gt_p, j, take.frame_rate),
+                frame_mpe_mm: markers.chunks(m).zip(take.clean.chunks(m)).map(|(p, g)| mpe_mm(p, g)).collect(),
+                frame_jpe_mm: positions.chunks(j).zip(gt_p.chunks(j)).map(|(p, g)| jpe_mm(p, g)).collect(),
+            };
+            progress(done.fetch_add(1, Ordering::Relaxed) + 1);
+            Ok(metrics)
+        })
+        .collect::<Result<_, ModelError>>()?;
+    Ok(pool(per_take))
+}
+
+/// Pools per-take metrics: frame-weighted means, except the bone-length spread (a mean over
+/// takes: it is a per-take quantity).
+fn pool(parts: Vec<Metrics>) -> Metrics {
+    let frames: usize = parts.iter().map(|p| p.frames).sum();
+    let takes = parts.len();
+    let weighted = |f: &dyn Fn(&Metrics) -> f32| {
+        (parts.iter().map(|p| f64::from(f(p)) * p.frames as f64).sum::<f64>() / frames.max(1) as f64) as f32
+    };
+    Metrics {
+        takes,
+        frames,
+        jpe_mm: weighted(&|p| p.jpe_mm),
+        joe_deg: weighted(&|p| p.joe_deg),
+        mpe_mm: weighted(&|p| p.mpe_mm),
+        artefact_share: weighted(&|p| p.artefact_share),
+        bone_std_mm: parts.iter().map(|p| p.bone_std_mm).sum::<f32>() / takes.max(1) as f32,
+        jitter: weighted(&|p| p.jitter),
+        frame_mpe_mm: parts.iter().flat_map(|p| p.frame_mpe_mm.iter().copied()).collect(),
+        frame_jpe_mm: parts.iter().flat_map(|p| p.frame_jpe_mm.iter().copied()).collect(),
+    }
+}
+
+/// The held-out takes to evaluate on: the test split (the validation split when there is
+/// no test split), at most `limit` of them, spread evenly over the split.
+pub fn test_takes(set: &TakeSet, limit: Option<usize>) -> Vec<&TakeRecord> {
+    let mut takes = set.split(Split::Test);
+    if takes.is_empty() {
+        takes = set.split(Split::Validation);
+    }
+    match limit {
+        Some(n) if n < takes.len() && n > 0 => {
+            let step = takes.len() as f64 / n as f64;
+            (0..n).map(|k| takes[(k as f64 * step) as usize]).collect()
+        }
+        _ => takes,
+    }
+}
+
+/// One cell of the normalisation grid.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct GridCell {
+    /// `O2R2` and the like.
+    pub code: String,
+    /// The normalisation trained and tested with.
+    pub normalisation: Normalisation,
+    /// Seconds spent training the cell's model.
+    pub train_seconds: f32,
+    /// Its metrics.
+    pub metrics: Metrics,
+}
+
+/// Settings of [`grid`].
+#[derive(Clone, Debug)]
+pub struct GridSettings {
+    /// The training recipe of every cell (its normalisation is replaced per cell).
+    pub recipe: HoldenTraining,
+    /// At most this many training takes (spread over the split).
+    pub train_takes: usize,
+    /// The evaluation.
+    pub eval: EvalSettings,
+}
+
+/// Trains one reduced-size baseline per (O, R) pair on a subset of the training takes and
+/// evaluates each on `test` (the paper's Table 4 trains and tests each strategy pair).
+/// `progress` gets the cell's code, the stage and the training progress.
+///
+/// # Errors
+/// If a cell cannot be trained or evaluated.
+pub fn grid(
+    set: &TakeSet,
+    test: &[&TakeRecord],
+    settings: &GridSettings,
+    progress: &mut dyn FnMut(&str, Stage, Option<Progress>),
+) -> Result<Vec<GridCell>, ModelError> {
+    let train = set.split(Split::Train);
+    let step = (train.len() as f64 / settings.train_takes.max(1) as f64).max(1.0);
+    let subset = TakeSet {
+        meta: set.meta.clone(),
+        takes: (0..settings.train_takes.min(train.len())).map(|k| train[(k as f64 * step) as usize].clone()).collect(),
+    };
+    let mut cells = Vec::new();
+    for outliers in [OutlierStrategy::None, OutlierStrategy::MarkMissing, OutlierStrategy::Replace] {
+        for registration in
+            [RegistrationStrategy::None, RegistrationStrategy::FirstFrame, RegistrationStrategy::Reliable]
+        {
+            let normalisation = Normalisation { outliers, registration, ..settings.recipe.normalisation };
+            let code = normalisation.code();
+            let recipe = HoldenTraining { normalisation, ..settings.recipe.clone() };
+            let (model, report) = train_holden(&subset, &recipe, &mut |stage, p| progress(&code, stage, p))?;
+            let solver = HoldenSolver { model: &model, smoothing: None };
+            let metrics = evaluate(&solver, set, test, &settings.eval, &|_| {})?;
+            let train_seconds = report.preparation_seconds
+                + report.network.seconds
+                + report.reliability.as_ref().map_or(0.0, |r| r.seconds);
+            cells.push(GridCell { code, normalisation, train_seconds, metrics });
+        }
+    }
+    Ok(cells)
+}
