@@ -80,17 +80,29 @@ enum Command {
                             mocap eval --data data/ --sweep occlusion --max-takes 60 --plot occlusion.png\n  \
                             mocap eval --data data/ --grid --protocol ours --max-takes 60 --plot grid.png")]
     Eval(Box<cmd::eval::EvalArgs>),
+    /// Solve a labelled marker capture into a skeleton animation (the Holden 2018 baseline).
+    ///
+    /// Each 64-frame window is cleaned of outliers (missing and implausible markers are
+    /// re-placed from the distances between markers), registered to the rest layout of the
+    /// reference markers with the marker-reliability network, and solved frame by frame into
+    /// the body24 skeleton, then smoothed over time. The capture is solved at the model's rate
+    /// and the animation resampled back to the capture's.
+    #[command(after_help = "Examples:\n  \
+                            mocap solve formats-testdata/c3d/synthetic_cmu41_walk.c3d walk.bvh\n  \
+                            mocap solve take.c3d take.fbx --model holden/\n  \
+                            mocap solve take.trc take.glb --units mm")]
+    Solve(cmd::solve::SolveArgs),
 }
 
 /// Overrides for what the input file declares.
 #[derive(Args, Debug, Clone, Copy)]
-struct InputConventions {
+pub struct InputConventions {
     /// Length unit the input's coordinates are in, whatever it declares [mm, cm, m, in].
     #[arg(long, value_name = "UNIT")]
-    units: Option<LengthUnit>,
+    pub units: Option<LengthUnit>,
     /// Axis that points up in the input, whatever it declares [x, y, z].
     #[arg(long, value_name = "AXIS")]
-    up: Option<UpAxis>,
+    pub up: Option<UpAxis>,
 }
 
 #[derive(Args, Debug)]
@@ -143,6 +155,7 @@ fn main() -> ExitCode {
         Command::Synth(args) => cmd::synth::run(&args, cli.quiet),
         Command::Train(args) => cmd::train::run(&args, cli.quiet),
         Command::Eval(args) => cmd::eval::run(&args, cli.quiet),
+        Command::Solve(args) => cmd::solve::run(&args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

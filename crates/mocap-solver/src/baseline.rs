@@ -21,7 +21,7 @@ use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, 
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
 use crate::smoothing::SavitzkyGolay;
 use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
-use mocap_core::{Quat, Vec3};
+use mocap_core::{Joint, MarkerTake, Motion, Quat, Skeleton, Vec3};
 use mocap_synth::shard::{Split, TakeRecord};
 use std::path::Path;
 
@@ -45,6 +45,14 @@ pub struct ModelCard {
     pub reference_rest: Vec<[f32; 3]>,
     /// How markers are normalised.
     pub normalisation: Normalisation,
+    /// Frame rate of the training takes; takes are solved at this rate.
+    pub frame_rate: f32,
+    /// The mean marker configuration of the training takes (each marker's rest-pose
+    /// position), used when solving a capture whose configuration is not known.
+    pub rest_markers: Vec<[f32; 3]>,
+    /// The mean rest offset of each joint from its parent over the training takes: the
+    /// solved skeleton's proportions, scaled per bone to the solved lengths.
+    pub rest_offsets: Vec<[f32; 3]>,
     /// The default temporal smoothing of the output (`None`: per-frame output as is).
     pub smoothing: Option<SavitzkyGolay>,
     /// What training measured.
@@ -261,6 +269,113 @@ impl HoldenModel {
     }
 }
 
+/// The mean marker configuration (rest-pose marker positions) and mean joint rest offsets
+/// of `takes`: what a model assumes of a capture it knows nothing about.
+pub fn mean_configuration(set: &TakeSet, takes: &[&TakeRecord]) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let mean = |rows: Vec<Vec<Vec3>>| -> Vec<[f32; 3]> {
+        let n = rows.len().max(1) as f32;
+        let width = rows.first().map_or(0, Vec::len);
+        (0..width).map(|i| (rows.iter().map(|r| r[i]).sum::<Vec3>() / n).to_array()).collect()
+    };
+    (
+        mean(takes.iter().map(|t| rest_markers(&set.meta, t)).collect()),
+        mean(takes.iter().map(|t| t.skeleton_offsets.clone()).collect()),
+    )
+}
+
+/// A capture solved into a skeleton and its animation.
+#[derive(Clone, Debug)]
+pub struct SolvedCapture {
+    /// The model's skeleton, its bones scaled to the median solved lengths.
+    pub skeleton: Skeleton,
+    /// Local rotations and the root's path, at the capture's frame rate.
+    pub motion: Motion,
+    /// Model markers found in the capture, by the capture's label.
+    pub matched: Vec<(String, String)>,
+    /// Model markers the capture lacks (solved as always missing).
+    pub missing: Vec<String>,
+}
+
+impl HoldenModel {
+    /// Solves a labelled marker capture: its labels are matched to the model's markers (case
+    /// insensitive, any `Subject:` prefix ignored), it is resampled to the model's rate,
+    /// solved with the model's mean marker configuration, and the motion is resampled back.
+    ///
+    /// # Errors
+    /// If fewer than half of the model's markers, or none of its reference markers, are in
+    /// the capture.
+    pub fn solve_markers(
+        &self,
+        take: &MarkerTake,
+        smoothing: Option<SavitzkyGolay>,
+    ) -> Result<SolvedCapture, ModelError> {
+        let key = |s: &str| s.rsplit(':').next().unwrap_or(s).trim().to_ascii_uppercase();
+        let columns: Vec<Option<usize>> =
+            self.card.marker_names.iter().map(|name| take.labels.iter().position(|l| key(l) == key(name))).collect();
+        let matched: Vec<(String, String)> = columns
+            .iter()
+            .zip(&self.card.marker_names)
+            .filter_map(|(c, n)| c.map(|c| (n.clone(), take.labels[c].clone())))
+            .collect();
+        let missing: Vec<String> =
+            columns.iter().zip(&self.card.marker_names).filter(|(c, _)| c.is_none()).map(|(_, n)| n.clone()).collect();
+        let m = self.card.marker_names.len();
+        if matched.len() * 2 < m || self.card.reference_markers.iter().all(|&r| columns[r].is_none()) {
+            return Err(ModelError::Incompatible(format!(
+                "the capture has {} of the model's {m} markers (missing: {}); its labels are: {}",
+                matched.len(),
+                missing.join(" "),
+                take.labels.join(" ")
+            )));
+        }
+        let rate = f64::from(self.card.frame_rate);
+        let at_rate = if (take.frame_rate - rate).abs() > 1e-6 { take.resampled(rate) } else { take.clone() };
+        let n = at_rate.labels.len();
+        let mut markers = Vec::with_capacity(at_rate.frames * m);
+        let mut valid = Vec::with_capacity(at_rate.frames * m);
+        for f in 0..at_rate.frames {
+            for c in &columns {
+                let cell = c.map(|c| f * n + c);
+                valid.push(cell.is_some_and(|i| at_rate.valid[i]));
+                markers.push(cell.filter(|&i| at_rate.valid[i]).map_or(Vec3::ZERO, |i| at_rate.positions[i]));
+            }
+        }
+        let rest: Vec<Vec3> = self.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
+        let solved = self.solve(&markers, &valid, &rest, smoothing)?;
+
+        let j = solved.joints;
+        let parents = &self.card.joint_parents;
+        let joints = parents
+            .iter()
+            .enumerate()
+            .map(|(i, parent)| {
+                let mean = Vec3::from_array(self.card.rest_offsets[i]);
+                let offset = match parent {
+                    None => Vec3::ZERO,
+                    Some(p) => {
+                        let mut lengths: Vec<f32> = solved.positions.chunks(j).map(|f| f[i].distance(f[*p])).collect();
+                        lengths.sort_by(f32::total_cmp);
+                        let median = lengths.get(lengths.len() / 2).copied().unwrap_or(mean.length());
+                        mean.normalize_or_zero() * median
+                    }
+                };
+                Joint { name: self.card.joint_names[i].clone(), parent: *parent, offset, end_site: None }
+            })
+            .collect();
+        let skeleton = Skeleton { joints };
+        let mut motion = Motion::rest(&skeleton, rate, solved.positions.len() / j.max(1));
+        motion.rotations = solved.local_rotations;
+        for (f, frame) in solved.positions.chunks(j).enumerate() {
+            let root = parents.iter().position(Option::is_none).unwrap_or(0);
+            motion.translations[f * j + root] = frame[root];
+        }
+        if (take.frame_rate - rate).abs() > 1e-6 {
+            motion = motion.resampled(take.frame_rate);
+        }
+        Ok(SolvedCapture { skeleton, motion, matched, missing })
+    }
+}
+
 fn parse_card(json: &str, path: &Path) -> Result<ModelCard, ModelError> {
     let card: ModelCard =
         serde_json::from_str(json).map_err(|e| ModelError::Json { path: path.to_owned(), message: e.to_string() })?;
@@ -385,6 +500,7 @@ pub fn train_holden(
     };
     let net = HoldenNet(Network::new(trained, recipe.network.hidden, recipe.network.blocks));
     let layout = set.reference_layout();
+    let (rest_markers, rest_offsets) = mean_configuration(set, &takes);
     let card = ModelCard {
         kind: KIND.into(),
         marker_names: set.meta.marker_names.clone(),
@@ -393,6 +509,9 @@ pub fn train_holden(
         reference_markers: layout.markers,
         reference_rest: layout.rest.iter().map(|p| p.to_array()).collect(),
         normalisation: recipe.normalisation,
+        frame_rate: takes[0].frame_rate,
+        rest_markers,
+        rest_offsets,
         smoothing: recipe.smoothing,
         training: serde_json::json!({
             "network": { "hidden": recipe.network.hidden, "blocks": recipe.network.blocks,

@@ -15,8 +15,8 @@ takes' ground truth by the metrics of [`crate::metrics`], pooled over all frames
   as the released MoCap-Solver evaluation effectively has it (its registration sees clean
   reference markers).
 
-Sweeps ([`Sweep`]) vary one corruption parameter around the protocol's (Fig. 10 and 11a
-of the paper); the normalisation grid ([`grid`]) trains and evaluates one reduced-size
+Sweeps ([`Sweep`]) vary one corruption parameter with the others fixed as in the paper's
+Fig. 10 (reference markers clean) and 11a (reference markers shifted); the normalisation grid ([`grid`]) trains and evaluates one reduced-size
 baseline per O x R strategy pair (Table 4).
 */
 
@@ -83,24 +83,39 @@ pub enum Sweep {
 }
 
 impl Sweep {
-    /// The values swept.
+    /// The values swept (the paper's ranges).
     pub fn values(self) -> &'static [f32] {
         match self {
-            Sweep::Occlusion | Sweep::Shift | Sweep::ReferenceShift => &[0.0, 0.05, 0.1, 0.15, 0.2, 0.25],
+            Sweep::Occlusion => &[0.05, 0.1, 0.15, 0.2],
+            Sweep::Shift => &[0.1, 0.2, 0.3, 0.4],
             Sweep::Intensity => &[0.1, 0.2, 0.3, 0.4, 0.5],
+            Sweep::ReferenceShift => &[0.0, 0.05, 0.1, 0.15, 0.2, 0.25],
         }
     }
 
-    /// The corruption at one value of the sweep, the rest as `base`.
-    pub fn apply(self, base: &CorruptionConfig, value: f32) -> CorruptionConfig {
-        let mut c = base.clone();
+    /// The corruption at one value of the sweep, with the other parameters as the paper
+    /// fixes them: Fig. 10 varies one parameter on the non-reference markers with the
+    /// reference markers clean (sigma_o 0.1, sigma_s 0.2, sigma_i 0.2 m where not varied);
+    /// Fig. 11a varies sigma_s of the reference markers with sigma_o 0.1 and sigma_i 0.2 m
+    /// for all markers and sigma_s 0.1 for the others.
+    pub fn corruption(self, value: f32) -> CorruptionConfig {
+        let mut c = CorruptionConfig::holden();
+        (c.sigma_o, c.sigma_s, c.sigma_i) = (0.1, 0.2, 0.2);
+        if self == Sweep::ReferenceShift {
+            c.sigma_s = 0.1;
+            c.reference.sigma_s = Some(value);
+            return c;
+        }
+        c.reference.sigma_o = Some(0.0);
+        c.reference.sigma_s = Some(0.0);
         match self {
-            Sweep::Occlusion => {
-                c.sigma_o = value;
+            Sweep::Occlusion => c.sigma_o = value,
+            Sweep::Shift => {
+                c.sigma_s = value;
+                c.sigma_i = 0.2;
             }
-            Sweep::Shift => c.sigma_s = value,
             Sweep::Intensity => c.sigma_i = value,
-            Sweep::ReferenceShift => c.reference.sigma_s = Some(value),
+            Sweep::ReferenceShift => unreachable!("handled above"),
         }
         c
     }

@@ -107,8 +107,10 @@ fn protocols_corrupt_what_they_say() {
         corrupt_take(&set, take, &settings(Protocol::Ours)).unwrap(),
         corrupt_take(&set, take, &settings(Protocol::Ours)).unwrap()
     );
-    // A sweep to zero occlusion and shift leaves the markers clean.
-    let quiet = Sweep::Shift.apply(&Sweep::Occlusion.apply(&Protocol::Ours.corruption(), 0.0), 0.0);
-    let (raw, valid) = corrupt_take(&set, take, &EvalSettings { corruption: quiet, seed: 3 }).unwrap();
-    assert!(valid.iter().all(|&v| v) && raw == take.clean);
+    // Sweeps fix the other parameters as the paper does.
+    let occlusion = Sweep::Occlusion.corruption(0.15);
+    assert_eq!((occlusion.sigma_o, occlusion.sigma_s, occlusion.sigma_i), (0.15, 0.2, 0.2));
+    assert_eq!((occlusion.reference.sigma_o, occlusion.reference.sigma_s), (Some(0.0), Some(0.0)));
+    let reference = Sweep::ReferenceShift.corruption(0.25);
+    assert_eq!((reference.sigma_s, reference.reference.sigma_s, reference.reference.sigma_o), (0.1, Some(0.25), None));
 }

@@ -7,7 +7,7 @@ mod common;
 use common::takes;
 use mocap_core::Quat;
 use mocap_solver::baseline::{HoldenModel, HoldenTraining, Stage, train_holden};
-use mocap_solver::data::{TakeSet, clean_takes, reliability_examples};
+use mocap_solver::data::{clean_takes, reliability_examples};
 use mocap_solver::inference::{Network, ReliabilityNet, local_rotations, orthogonalise};
 use mocap_solver::normalise::Normalisation;
 use mocap_solver::registration::ReliabilityModel;

@@ -33,7 +33,9 @@ pub struct EvalArgs {
     /// kept clean), or both.
     #[arg(long, value_enum, default_value = "both")]
     pub protocol: ProtocolChoice,
-    /// Vary one corruption parameter and plot the error against it (paper Fig. 10, 11a).
+    /// Vary one corruption parameter and plot the error against it, the others fixed as in
+    /// the paper: Fig. 10 (occlusion, shift, intensity; reference markers clean) and Fig. 11a
+    /// (reference-shift). Ignores --protocol.
     #[arg(long, value_enum)]
     pub sweep: Option<SweepChoice>,
     /// The normalisation ablation (paper Table 4): train one reduced-size baseline per
@@ -151,28 +153,22 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     if args.grid {
         cells = run_grid(args, &set, &test, protocols[0], quiet)?;
     } else {
-        let values: Vec<Option<f32>> = match sweep {
-            Some(s) => s.values().iter().map(|&v| Some(v)).collect(),
-            None => vec![None],
+        // A sweep fixes its own corruption (the paper's), so it has one "protocol".
+        let runs: Vec<(&'static str, Option<f32>, mocap_synth::corruption::CorruptionConfig)> = match sweep {
+            Some(s) => s.values().iter().map(|&v| ("sweep", Some(v), s.corruption(v))).collect(),
+            None => protocols.iter().map(|p| (p.name(), None, p.corruption())).collect(),
         };
-        let total = (solvers.len() * protocols.len() * values.len() * test.len()) as u64;
+        let total = (solvers.len() * runs.len() * test.len()) as u64;
         let bar = progress_bar(total, "takes", quiet);
         for (name, model) in &solvers {
             let smoothing = if args.no_smoothing { None } else { model.card.smoothing };
             let solver = HoldenSolver { model, smoothing };
-            for &protocol in protocols {
-                for &value in &values {
-                    let base = protocol.corruption();
-                    let corruption = match (sweep, value) {
-                        (Some(s), Some(v)) => s.apply(&base, v),
-                        _ => base,
-                    };
-                    bar.set_message(format!("{} {}", protocol.name(), value.map_or(String::new(), |v| v.to_string())));
-                    let offset = bar.position();
-                    let settings = EvalSettings { corruption, seed: args.seed };
-                    let metrics = evaluate(&solver, &set, &test, &settings, &|n| bar.set_position(offset + n as u64))?;
-                    rows.push(Row { solver: name.clone(), protocol: protocol.name(), value, metrics });
-                }
+            for (protocol, value, corruption) in &runs {
+                bar.set_message(format!("{protocol} {}", value.map_or(String::new(), |v| v.to_string())));
+                let offset = bar.position();
+                let settings = EvalSettings { corruption: corruption.clone(), seed: args.seed };
+                let metrics = evaluate(&solver, &set, &test, &settings, &|n| bar.set_position(offset + n as u64))?;
+                rows.push(Row { solver: name.clone(), protocol, value: *value, metrics });
             }
         }
         bar.finish_and_clear();

@@ -1,0 +1,62 @@
+//! `mocap solve` on the bundled raw sample (`formats-testdata/solve`, never trained on) with
+//! the shipped model: the written animation reads back, has the capture's frames and rate,
+//! and follows the ground truth within a bound; bad requests fail with a message.
+
+use mocap_formats::{ReadOptions, read_skeletal};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn sample(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../formats-testdata/solve").join(name)
+}
+
+fn mocap(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mocap")).args(args).output().expect("run mocap")
+}
+
+#[test]
+fn the_bundled_capture_solves_close_to_its_ground_truth() {
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = sample("synthetic_cmu41_martial_raw.c3d");
+    let truth = read_skeletal(&sample("synthetic_cmu41_martial_truth.bvh.gz"), &ReadOptions::default()).unwrap();
+    for (name, limit_mm) in [("solved.bvh", 80.0), ("solved.glb", 80.0)] {
+        let out = tmp.path().join(name);
+        let run = mocap(&["solve", raw.to_str().unwrap(), out.to_str().unwrap()]);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let solved = read_skeletal(&out, &ReadOptions::default()).unwrap();
+        assert_eq!(solved.motion.frame_count(), truth.motion.frame_count());
+        assert_eq!(solved.motion.frame_rate, truth.motion.frame_rate);
+        let names: Vec<&str> = solved.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
+        let columns: Vec<usize> = names.iter().map(|n| truth.skeleton.index(n).expect("a body24 joint")).collect();
+        let (mut sum, mut count) = (0.0f64, 0usize);
+        for f in 0..truth.motion.frame_count() {
+            let (s, t) =
+                (solved.motion.world_positions(&solved.skeleton, f), truth.motion.world_positions(&truth.skeleton, f));
+            for (i, &c) in columns.iter().enumerate() {
+                sum += f64::from(s[i].distance(t[c]));
+                count += 1;
+            }
+        }
+        let jpe = 1000.0 * sum / count as f64;
+        eprintln!("{name}: JPE {jpe:.1} mm against the ground truth over {} frames", truth.motion.frame_count());
+        assert!(jpe < limit_mm, "{name}: JPE {jpe:.1} mm");
+    }
+}
+
+#[test]
+fn solve_refuses_what_it_cannot_do() {
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = sample("synthetic_cmu41_martial_raw.c3d");
+    let marker_only = tmp.path().join("out.c3d");
+    let run = mocap(&["solve", raw.to_str().unwrap(), marker_only.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && stderr.contains(".bvh"), "{stderr}");
+
+    // A capture with other labels says which markers it lacks.
+    let other =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../formats-testdata/c3d/synthetic_10markers_240frames.c3d");
+    let run = mocap(&["solve", other.to_str().unwrap(), tmp.path().join("x.bvh").to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && stderr.contains("missing: LFHD"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -1,0 +1,144 @@
+//! `mocap train` and `mocap eval` end to end on a small synthetic set made from two shared
+//! motions: a tiny training run writes a model folder that loads, and the evaluation of it
+//! beside the shipped baseline prints, reports and plots what it says. Errors on bad input
+//! are checked without the shared data.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn shared_motions() -> Option<PathBuf> {
+    let p = root().join("../shared/motions/cmu_daz");
+    if p.is_dir() {
+        Some(p)
+    } else {
+        eprintln!("SKIPPED: {} is absent (the shared data is present in CI)", p.display());
+        None
+    }
+}
+
+fn mocap(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_mocap")).args(args).output().expect("run mocap")
+}
+
+fn ok(out: &Output) -> String {
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(out.status.success(), "{stderr}");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn train_then_eval_beside_the_shipped_baseline() {
+    let Some(cmu) = shared_motions() else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let motions = tmp.path().join("motions");
+    std::fs::create_dir_all(&motions).unwrap();
+    for name in ["09_01.bvh.gz", "02_01.bvh.gz"] {
+        std::fs::copy(cmu.join(name), motions.join(name)).unwrap();
+    }
+    let data = tmp.path().join("data");
+    let (motions_s, data_s) = (motions.to_str().unwrap(), data.to_str().unwrap());
+    ok(&mocap(&[
+        "synth",
+        "--motions",
+        motions_s,
+        "--out",
+        data_s,
+        "--subjects",
+        "6",
+        "--seed",
+        "0",
+        "--split",
+        "0.5,0.0,0.5",
+        "--max-frames",
+        "150",
+    ]));
+
+    let model = tmp.path().join("tiny");
+    let model_s = model.to_str().unwrap();
+    let tiny = ["--steps", "40", "--reliability-steps", "20", "--hidden", "32", "--blocks", "1", "--stride", "4"];
+    let train: Vec<&str> = ["train", "--data", data_s, "--out", model_s].into_iter().chain(tiny).collect();
+    ok(&mocap(&train));
+    for file in ["model.json", "holden.bpk", "holden.json", "reliability.bpk", "reliability.json"] {
+        assert!(model.join(file).is_file(), "{file} missing");
+    }
+    // A second run does not replace the model unless asked to.
+    let again = mocap(&train);
+    assert!(!again.status.success() && String::from_utf8_lossy(&again.stderr).contains("--force"));
+
+    let report = tmp.path().join("eval.md");
+    let plot = tmp.path().join("hist.png");
+    let json = ok(&mocap(&[
+        "eval",
+        "--data",
+        data_s,
+        "--model",
+        model_s,
+        "--baseline",
+        "holden",
+        "--json",
+        "--report",
+        report.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]));
+    let v: Value = serde_json::from_str(&json).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    let names: Vec<(&str, &str)> =
+        rows.iter().map(|r| (r["solver"].as_str().unwrap(), r["protocol"].as_str().unwrap())).collect();
+    assert_eq!(
+        names,
+        [("tiny", "ours"), ("tiny", "paper"), ("holden (shipped)", "ours"), ("holden (shipped)", "paper")]
+    );
+    for r in rows {
+        let m = &r["metrics"];
+        assert!(m["frames"].as_u64().unwrap() > 0);
+        for key in ["jpe_mm", "joe_deg", "mpe_mm", "bone_std_mm", "jitter"] {
+            let x = m[key].as_f64().unwrap();
+            assert!(x.is_finite() && x > 0.0, "{key} = {x}");
+        }
+    }
+    // The shipped model was trained for an hour, the tiny one for 40 steps.
+    assert!(rows[2]["metrics"]["jpe_mm"].as_f64() < rows[0]["metrics"]["jpe_mm"].as_f64(), "{json}");
+    let markdown = std::fs::read_to_string(&report).unwrap();
+    assert!(markdown.contains("| tiny | ours |") && markdown.contains("JPE mm"), "{markdown}");
+    assert_eq!(&std::fs::read(&plot).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
+
+    // A sweep gives one row per value and a curve plot.
+    let curves = tmp.path().join("sweep.png");
+    let table = ok(&mocap(&[
+        "eval",
+        "--data",
+        data_s,
+        "--model",
+        model_s,
+        "--protocol",
+        "ours",
+        "--sweep",
+        "occlusion",
+        "--plot",
+        curves.to_str().unwrap(),
+    ]));
+    assert_eq!(table.lines().filter(|l| l.starts_with("| tiny | sweep |")).count(), 4, "{table}");
+    assert!(curves.is_file());
+}
+
+#[test]
+fn eval_and_train_say_what_is_wrong() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("nothing");
+    let out = mocap(&["eval", "--data", missing.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("nothing"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+
+    std::fs::create_dir_all(tmp.path().join("empty")).unwrap();
+    let empty = tmp.path().join("empty");
+    let out = mocap(&["train", "--data", empty.to_str().unwrap(), "--out", tmp.path().join("m").to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && stderr.contains("no .mcshard files"), "{stderr}");
+}
