@@ -19,7 +19,7 @@ fn the_bundled_capture_solves_close_to_its_ground_truth() {
     let tmp = tempfile::tempdir().unwrap();
     let raw = sample("synthetic_cmu41_martial_raw.c3d");
     let truth = read_skeletal(&sample("synthetic_cmu41_martial_truth.bvh.gz"), &ReadOptions::default()).unwrap();
-    for (name, limit_mm) in [("solved.bvh", 80.0), ("solved.glb", 80.0)] {
+    for (name, limit_mm) in [("solved.bvh", 75.0), ("solved.glb", 75.0)] {
         let out = tmp.path().join(name);
         let run = mocap(&["solve", raw.to_str().unwrap(), out.to_str().unwrap()]);
         assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));

@@ -80,6 +80,14 @@ pub struct HoldenModel {
     pub reliability: Option<ReliabilityNet>,
 }
 
+/// Bytes at an address aligned for any tensor element: burnpack reads f32 tensors in place,
+/// and `include_bytes!` alone only guarantees byte alignment.
+#[repr(C, align(64))]
+struct Aligned<B: ?Sized>(B);
+
+static HOLDEN_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/holden/holden.bpk"));
+static RELIABILITY_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/holden/reliability.bpk"));
+
 /// A solved take, frame-major (`frame * joints + joint`), in global coordinates.
 #[derive(Clone, Debug)]
 pub struct SolvedTake {
@@ -137,12 +145,12 @@ impl HoldenModel {
         let card = parse_card(include_str!("../assets/holden/model.json"), Path::new("embedded/model.json"))?;
         let net = HoldenNet(Network::from_static(
             include_str!("../assets/holden/holden.json"),
-            include_bytes!("../assets/holden/holden.bpk"),
+            &HOLDEN_WEIGHTS.0,
             "embedded/holden",
         )?);
         let reliability = ReliabilityNet(Network::from_static(
             include_str!("../assets/holden/reliability.json"),
-            include_bytes!("../assets/holden/reliability.bpk"),
+            &RELIABILITY_WEIGHTS.0,
             "embedded/reliability",
         )?);
         HoldenModel::checked(card, net, Some(reliability))
