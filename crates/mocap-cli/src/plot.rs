@@ -90,10 +90,10 @@ pub fn histograms(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
                 .draw()
                 .map_err(|e| anyhow::anyhow!("{e}"))?;
             chart
-                .draw_series(LineSeries::new([(30.0, 0.0), (30.0, top)], BLACK.mix(0.4)))
+                .draw_series(LineSeries::new([(30.0, 0.0), (30.0, top)], RED.stroke_width(2)))
                 .map_err(|e| anyhow::anyhow!("{e}"))?
-                .label("30 mm")
-                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK.mix(0.4)));
+                .label("30 mm: unacceptable artefact")
+                .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], RED.stroke_width(2)));
             for (k, (curve, row)) in curves.into_iter().zip(rows).enumerate() {
                 let colour = COLOURS[k % COLOURS.len()];
                 chart

@@ -16,7 +16,9 @@ orthogonalises the rotation matrices (SVD) before taking local rotations.
 use crate::data::{
     Examples, TakeSet, clean_takes, holden_examples, holden_features, reliability_examples, rest_markers,
 };
-use crate::inference::{HoldenNet, ModelError, Network, ReliabilityNet, local_rotations, orthogonalise};
+use crate::inference::{
+    HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise, score_reliability,
+};
 use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, clean_take, register_take};
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
 use crate::smoothing::SavitzkyGolay;
@@ -432,6 +434,26 @@ impl Default for HoldenTraining {
     }
 }
 
+/// Scores F_MR on the validation takes of `set` (cleaned like the training takes) against
+/// the constant predictor that always says each reference marker's training-set mean.
+pub fn validate_reliability(
+    set: &TakeSet,
+    net: &ReliabilityNet,
+    train: &Examples,
+    recipe: &HoldenTraining,
+) -> Option<ReliabilityScore> {
+    let takes = set.split(Split::Validation);
+    if takes.is_empty() || train.is_empty() {
+        return None;
+    }
+    let cleaned = clean_takes(set, &takes, &recipe.normalisation);
+    let examples = reliability_examples(set, &takes, &cleaned, recipe.stride);
+    let w = train.target_width;
+    let constant: Vec<f32> =
+        (0..w).map(|k| train.targets.iter().skip(k).step_by(w).sum::<f32>() / train.len() as f32).collect();
+    Some(score_reliability(net, &examples, &constant))
+}
+
 /// A stage of [`train_holden`], for progress display.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
@@ -456,6 +478,9 @@ pub struct HoldenTrainingReport {
     pub preparation_seconds: f32,
     /// F_MR's run (absent without R2).
     pub reliability: Option<TrainReport>,
+    /// F_MR against the constant predictor on the validation split (absent without R2 or
+    /// without validation takes).
+    pub reliability_validation: Option<ReliabilityScore>,
     /// The baseline's run.
     pub network: TrainReport,
 }
@@ -485,14 +510,16 @@ pub fn train_holden(
             progress(Stage::Reliability, Some(p))
         });
         let report = trained.report.clone();
-        Some((ReliabilityNet(Network::new(trained, recipe.reliability.hidden, recipe.reliability.blocks)), report))
+        let net = ReliabilityNet(Network::new(trained, recipe.reliability.hidden, recipe.reliability.blocks));
+        let score = validate_reliability(set, &net, &examples, recipe);
+        Some((net, report, score))
     } else {
         None
     };
 
     progress(Stage::Examples, None);
     let t = std::time::Instant::now();
-    let reliability_model = reliability.as_ref().map(|(r, _)| r as &dyn ReliabilityModel);
+    let reliability_model = reliability.as_ref().map(|(r, _, _)| r as &dyn ReliabilityModel);
     let examples: Examples =
         holden_examples(set, &takes, cleaned, recipe.normalisation.registration, reliability_model, recipe.stride)
             .map_err(|e| ModelError::Incompatible(e.to_string()))?;
@@ -503,7 +530,8 @@ pub fn train_holden(
         takes: takes.len(),
         examples: examples.len(),
         preparation_seconds: preparation,
-        reliability: reliability.as_ref().map(|(_, r)| r.clone()),
+        reliability: reliability.as_ref().map(|(_, r, _)| r.clone()),
+        reliability_validation: reliability.as_ref().and_then(|(_, _, s)| s.clone()),
         network: trained.report.clone(),
     };
     let net = HoldenNet(Network::new(trained, recipe.network.hidden, recipe.network.blocks));
@@ -529,5 +557,5 @@ pub fn train_holden(
             "report": &report,
         }),
     };
-    Ok((HoldenModel { card, net, reliability: reliability.map(|(r, _)| r) }, report))
+    Ok((HoldenModel { card, net, reliability: reliability.map(|(r, _, _)| r) }, report))
 }

@@ -189,12 +189,17 @@ impl Examples {
         self.len() == 0
     }
 
-    /// The first `n` examples (all when there are fewer).
-    pub fn truncate(mut self, n: usize) -> Examples {
+    /// The first `n` examples and the rest.
+    pub fn split_at(&self, n: usize) -> (Examples, Examples) {
         let n = n.min(self.len());
-        self.inputs.truncate(n * self.input_width);
-        self.targets.truncate(n * self.target_width);
-        self
+        let part = |inputs: &[f32], targets: &[f32]| Examples {
+            inputs: inputs.to_vec(),
+            targets: targets.to_vec(),
+            input_width: self.input_width,
+            target_width: self.target_width,
+        };
+        let (i, t) = (n * self.input_width, n * self.target_width);
+        (part(&self.inputs[..i], &self.targets[..t]), part(&self.inputs[i..], &self.targets[t..]))
     }
 
     /// Gathers the rows `indices` into `(inputs, targets)`, row-major.

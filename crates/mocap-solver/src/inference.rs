@@ -190,7 +190,7 @@ pub enum ModelError {
 }
 
 /// How F_MR and a constant predictor do on held-out examples.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct ReliabilityScore {
     /// Frames evaluated.
     pub frames: usize,

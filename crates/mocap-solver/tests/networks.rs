@@ -8,8 +8,9 @@ use common::takes;
 use mocap_core::Quat;
 use mocap_solver::baseline::{HoldenModel, HoldenTraining, Stage, train_holden};
 use mocap_solver::data::{clean_takes, reliability_examples};
-use mocap_solver::inference::{Network, ReliabilityNet, local_rotations, orthogonalise};
+use mocap_solver::inference::{Network, ReliabilityNet, local_rotations, orthogonalise, score_reliability};
 use mocap_solver::normalise::Normalisation;
+use mocap_solver::outliers::OutlierStrategy;
 use mocap_solver::registration::ReliabilityModel;
 use mocap_solver::training::{Loss, TrainingConfig, train};
 use mocap_synth::shard::Split;
@@ -54,15 +55,30 @@ fn holden_smoke_training_lowers_the_loss_and_solves() {
 }
 
 #[test]
-fn reliability_smoke_training_lowers_the_loss() {
+fn reliability_smoke_training_lowers_the_loss_and_beats_a_constant() {
     let set = takes();
     let all: Vec<_> = set.takes.iter().collect();
-    let cleaned = clean_takes(&set, &all, &Normalisation::default());
-    let ex = reliability_examples(&set, &all, &cleaned, 1).truncate(400);
-    let trained = train(&ex, Loss::BinaryCrossEntropy, &tiny(60), &mut |_| {});
+    // Without outlier handling (O0) the shifted reference markers are left for F_MR to find,
+    // which a few hundred steps can learn; after O2 too few unreliable ones remain in a set
+    // this small for the held-out score to mean much.
+    let o0 = Normalisation { outliers: OutlierStrategy::None, ..Normalisation::default() };
+    let cleaned = clean_takes(&set, &all, &o0);
+    let ex = reliability_examples(&set, &all, &cleaned, 1);
+    assert!(ex.len() > 800, "{} frames", ex.len());
+    // Trained on the first takes' frames, scored on the last ones'.
+    let (train_ex, held_out) = ex.split_at(ex.len() - 300);
+    let config = tiny(400).with_hidden(128).with_learning_rate(3e-3).with_final_learning_rate(3e-4);
+    let trained = train(&train_ex, Loss::BinaryCrossEntropy, &config, &mut |_| {});
     eprintln!("F_MR smoke: {:?}", trained.report.losses);
     assert!(decreased(&trained.report.losses), "{:?}", trained.report.losses);
-    let net = ReliabilityNet(Network::new(trained, 64, 1));
+    let w = train_ex.target_width;
+    let constant: Vec<f32> =
+        (0..w).map(|k| train_ex.targets.iter().skip(k).step_by(w).sum::<f32>() / train_ex.len() as f32).collect();
+    let net = ReliabilityNet(Network::new(trained, 128, 1));
+    let score = score_reliability(&net, &held_out, &constant);
+    eprintln!("F_MR smoke, held out: {score:?}");
+    assert!(score.bce < score.constant_bce && score.mae < score.constant_mae, "{score:?}");
+
     let m = set.marker_count();
     let r = net.reliabilities(&set.takes[0].raw[..3 * m], &set.takes[0].valid[..3 * m], m);
     assert_eq!(r.len(), 3 * set.reference_markers().len());
