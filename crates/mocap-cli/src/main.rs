@@ -10,7 +10,8 @@ use mocap_core::{LengthUnit, UpAxis};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-/// Inspect and convert motion-capture files.
+/// Inspect, convert and solve motion-capture files; make training data, train and evaluate
+/// solvers.
 ///
 /// Internally everything is metres, right-handed, Z up, seconds. Readers convert from
 /// what a file declares; `--units` and `--up` override it when a file lies or says
