@@ -23,7 +23,7 @@ use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, 
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
 use crate::smoothing::SavitzkyGolay;
 use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
-use mocap_core::{Joint, MarkerTake, Motion, Quat, Skeleton, Vec3};
+use mocap_core::{Joint, MarkerTake, Motion, Quat, Skeleton, Vec3, split_subject};
 use mocap_synth::shard::{Split, TakeRecord};
 use std::path::Path;
 
@@ -319,7 +319,7 @@ impl HoldenModel {
         take: &MarkerTake,
         smoothing: Option<SavitzkyGolay>,
     ) -> Result<SolvedCapture, ModelError> {
-        let key = |s: &str| s.rsplit(':').next().unwrap_or(s).trim().to_ascii_uppercase();
+        let key = |s: &str| split_subject(s).1.trim().to_ascii_uppercase();
         let columns: Vec<Option<usize>> =
             self.card.marker_names.iter().map(|name| take.labels.iter().position(|l| key(l) == key(name))).collect();
         let matched: Vec<(String, String)> = columns
@@ -448,10 +448,7 @@ pub fn validate_reliability(
     }
     let cleaned = clean_takes(set, &takes, &recipe.normalisation);
     let examples = reliability_examples(set, &takes, &cleaned, recipe.stride);
-    let w = train.target_width;
-    let constant: Vec<f32> =
-        (0..w).map(|k| train.targets.iter().skip(k).step_by(w).sum::<f32>() / train.len() as f32).collect();
-    Some(score_reliability(net, &examples, &constant))
+    Some(score_reliability(net, &examples, &train.target_means()))
 }
 
 /// A stage of [`train_holden`], for progress display.
@@ -465,6 +462,18 @@ pub enum Stage {
     Examples,
     /// Training the baseline network.
     Network,
+}
+
+impl Stage {
+    /// A short name for progress messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Cleaning => "outliers",
+            Stage::Reliability => "F_MR",
+            Stage::Examples => "register",
+            Stage::Network => "network",
+        }
+    }
 }
 
 /// What [`train_holden`] measured.

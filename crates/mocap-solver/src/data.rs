@@ -189,6 +189,12 @@ impl Examples {
         self.len() == 0
     }
 
+    /// The mean of each target column (the constant predictor's answer).
+    pub fn target_means(&self) -> Vec<f32> {
+        let w = self.target_width;
+        (0..w).map(|k| self.targets.iter().skip(k).step_by(w).sum::<f32>() / self.len().max(1) as f32).collect()
+    }
+
     /// The first `n` examples and the rest.
     pub fn split_at(&self, n: usize) -> (Examples, Examples) {
         let n = n.min(self.len());

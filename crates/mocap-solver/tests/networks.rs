@@ -71,11 +71,8 @@ fn reliability_smoke_training_lowers_the_loss_and_beats_a_constant() {
     let trained = train(&train_ex, Loss::BinaryCrossEntropy, &config, &mut |_| {});
     eprintln!("F_MR smoke: {:?}", trained.report.losses);
     assert!(decreased(&trained.report.losses), "{:?}", trained.report.losses);
-    let w = train_ex.target_width;
-    let constant: Vec<f32> =
-        (0..w).map(|k| train_ex.targets.iter().skip(k).step_by(w).sum::<f32>() / train_ex.len() as f32).collect();
     let net = ReliabilityNet(Network::new(trained, 128, 1));
-    let score = score_reliability(&net, &held_out, &constant);
+    let score = score_reliability(&net, &held_out, &train_ex.target_means());
     eprintln!("F_MR smoke, held out: {score:?}");
     assert!(score.bce < score.constant_bce && score.mae < score.constant_mae, "{score:?}");
 

@@ -13,6 +13,7 @@ use mocap_solver::eval::{
 use mocap_solver::smoothing::SavitzkyGolay;
 use serde::Serialize;
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -182,7 +183,8 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
         print!("{markdown}");
     }
     if let Some(path) = &args.report {
-        write_text_atomically(path, &markdown)?;
+        mocap_formats::write_atomically(path, |out| Ok(out.write_all(markdown.as_bytes())?))
+            .with_context(|| format!("{}: cannot write the report", path.display()))?;
     }
     if let Some(path) = &args.plot {
         if args.grid {
@@ -238,13 +240,7 @@ fn run_grid(
             }
             last = code.to_owned();
         }
-        let name = match stage {
-            Stage::Cleaning => "outliers",
-            Stage::Reliability => "F_MR",
-            Stage::Examples => "register",
-            Stage::Network => "network",
-        };
-        bar.set_message(format!("{code} {name}"));
+        bar.set_message(format!("{code} {}", stage.name()));
         let within = if stage == Stage::Network { p.map_or(0.0, |p| p.done) } else { 0.0 };
         bar.set_position(cell * 1000 + (1000.0 * within) as u64);
     })?;
@@ -304,12 +300,4 @@ fn markdown(args: &EvalArgs, sweep: Option<Sweep>, rows: &[Row], cells: &[GridCe
         }
     }
     s
-}
-
-/// Writes text to a temporary file beside `path`, then renames it into place.
-fn write_text_atomically(path: &Path, text: &str) -> anyhow::Result<()> {
-    let name = path.file_name().context("the report needs a file name")?.to_string_lossy();
-    let temporary = path.with_file_name(format!(".{name}.tmp-{}", std::process::id()));
-    std::fs::write(&temporary, text).with_context(|| format!("{}: cannot write", temporary.display()))?;
-    std::fs::rename(&temporary, path).with_context(|| format!("{}: cannot rename into place", path.display()))
 }

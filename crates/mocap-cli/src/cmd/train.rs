@@ -4,7 +4,7 @@
 use super::progress_bar;
 use anyhow::{Context, bail};
 use clap::Args;
-use mocap_solver::baseline::{HoldenTraining, Stage, train_holden};
+use mocap_solver::baseline::{HoldenTraining, train_holden};
 use mocap_solver::data::TakeSet;
 use mocap_solver::normalise::RegistrationStrategy;
 use mocap_solver::outliers::OutlierStrategy;
@@ -93,12 +93,7 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
 
     let bar = progress_bar(1000, "permille", quiet);
     let (model, report) = train_holden(&set, &recipe, &mut |stage, progress| {
-        let name = match stage {
-            Stage::Cleaning => "outliers",
-            Stage::Reliability => "F_MR",
-            Stage::Examples => "register",
-            Stage::Network => "network",
-        };
+        let name = stage.name();
         bar.set_message(name);
         match progress {
             Some(p) => {
