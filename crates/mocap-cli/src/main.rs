@@ -56,17 +56,23 @@ enum Command {
                             mocap synth --motions motions/ --asf-dir skeletons/ --markerset my_suit.json --out data/\n  \
                             mocap synth --motions motions/ --out look/ --subjects 5 --preview 3 --holden --sigma-s 0.2")]
     Synth(Box<cmd::synth::SynthArgs>),
-    /// Train the Holden 2018 baseline on synthetic shards (`mocap synth`).
+    /// Train MoCap-Solver (default) or the Holden 2018 baseline on synthetic shards.
     ///
-    /// Cleans each 64-frame window of the training takes of outliers, trains the
-    /// marker-reliability network F_MR (for registration r2), registers every window to the
-    /// rest layout of the reference markers, and trains the per-frame residual network from
-    /// normalised markers and the marker configuration to global joint transforms. Writes a
-    /// model folder that `mocap eval --model` reads.
+    /// MoCap-Solver: trains the marker-reliability network F_MR, cuts every training take
+    /// into 64-frame windows (twice, half a window apart), cleans them of outliers (O2) and
+    /// registers them (R2), then trains the template-skeleton, marker-configuration and
+    /// motion autoencoders and finally the solver that predicts their codes from raw
+    /// markers, with a progress bar; every stage is checkpointed, and running the same
+    /// command again after an interruption resumes. Holden (--solver holden): F_MR and the
+    /// per-frame residual network from normalised markers and the marker configuration to
+    /// global joint transforms. Either writes a model folder that `mocap solve --model` and
+    /// `mocap eval --model` read.
     #[command(after_help = "Examples:\n  \
-                            mocap train --data data/ --out holden/ --minutes 60\n  \
-                            mocap train --data data/ --out small/ --hidden 256 --blocks 2 --steps 3000\n  \
-                            mocap train --data data/ --out o1r1/ --outliers o1 --registration r1")]
+                            mocap train --data data/ --out ms/ --minutes 60\n  \
+                            mocap train --data data/ --out ms32/ --window 32 --minutes 10\n  \
+                            mocap train --data data/ --out holden/ --solver holden --minutes 60\n  \
+                            mocap train --data data/ --out small/ --solver holden --hidden 256 --blocks 2 --steps 3000\n  \
+                            mocap train --data data/ --out o1r1/ --solver holden --outliers o1 --registration r1")]
     Train(Box<cmd::train::TrainArgs>),
     /// Evaluate solvers on held-out synthetic takes, side by side on the same corrupted input.
     ///

@@ -23,7 +23,8 @@ use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, 
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
 use crate::smoothing::SavitzkyGolay;
 use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
-use mocap_core::{Joint, MarkerTake, Motion, Quat, Skeleton, Vec3, split_subject};
+use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
+use mocap_synth::markerset::{Influence, MarkerSet};
 use mocap_synth::shard::{Split, TakeRecord};
 use std::path::Path;
 
@@ -293,66 +294,22 @@ pub fn mean_configuration(set: &TakeSet, takes: &[&TakeRecord]) -> (Vec<[f32; 3]
     )
 }
 
-/// A capture solved into a skeleton and its animation.
-#[derive(Clone, Debug)]
-pub struct SolvedCapture {
-    /// The model's skeleton, its bones scaled to the median solved lengths.
-    pub skeleton: Skeleton,
-    /// Local rotations and the root's path, at the capture's frame rate.
-    pub motion: Motion,
-    /// Model markers found in the capture, by the capture's label.
-    pub matched: Vec<(String, String)>,
-    /// Model markers the capture lacks (solved as always missing).
-    pub missing: Vec<String>,
-}
-
 impl HoldenModel {
-    /// Solves a labelled marker capture: its labels are matched to the model's markers (case
-    /// insensitive, any `Subject:` prefix ignored), it is resampled to the model's rate,
-    /// solved with the model's mean marker configuration, and the motion is resampled back.
+    /// Solves markers already gathered in the model's order at the model's rate
+    /// (frame-major, invalid where unseen) with the model's mean marker configuration:
+    /// the skeleton is the model's, its bones scaled to the median solved lengths.
+    /// Returns the skeleton, its motion at the model's rate and the configuration.
     ///
     /// # Errors
-    /// If fewer than half of the model's markers, or none of its reference markers, are in
-    /// the capture.
+    /// If the shapes do not fit the model.
     pub fn solve_markers(
         &self,
-        take: &MarkerTake,
+        markers: &[Vec3],
+        valid: &[bool],
         smoothing: Option<SavitzkyGolay>,
-    ) -> Result<SolvedCapture, ModelError> {
-        let key = |s: &str| split_subject(s).1.trim().to_ascii_uppercase();
-        let columns: Vec<Option<usize>> =
-            self.card.marker_names.iter().map(|name| take.labels.iter().position(|l| key(l) == key(name))).collect();
-        let matched: Vec<(String, String)> = columns
-            .iter()
-            .zip(&self.card.marker_names)
-            .filter_map(|(c, n)| c.map(|c| (n.clone(), take.labels[c].clone())))
-            .collect();
-        let missing: Vec<String> =
-            columns.iter().zip(&self.card.marker_names).filter(|(c, _)| c.is_none()).map(|(_, n)| n.clone()).collect();
-        let m = self.card.marker_names.len();
-        if matched.len() * 2 < m || self.card.reference_markers.iter().all(|&r| columns[r].is_none()) {
-            return Err(ModelError::Incompatible(format!(
-                "the capture has {} of the model's {m} markers (missing: {}); its labels are: {}",
-                matched.len(),
-                missing.join(" "),
-                take.labels.join(" ")
-            )));
-        }
-        let rate = f64::from(self.card.frame_rate);
-        let at_rate = if (take.frame_rate - rate).abs() > 1e-6 { take.resampled(rate) } else { take.clone() };
-        let n = at_rate.labels.len();
-        let mut markers = Vec::with_capacity(at_rate.frames * m);
-        let mut valid = Vec::with_capacity(at_rate.frames * m);
-        for f in 0..at_rate.frames {
-            for c in &columns {
-                let cell = c.map(|c| f * n + c);
-                valid.push(cell.is_some_and(|i| at_rate.valid[i]));
-                markers.push(cell.filter(|&i| at_rate.valid[i]).map_or(Vec3::ZERO, |i| at_rate.positions[i]));
-            }
-        }
+    ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
         let rest: Vec<Vec3> = self.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
-        let solved = self.solve(&markers, &valid, &rest, smoothing)?;
-
+        let solved = self.solve(markers, valid, &rest, smoothing)?;
         let j = solved.joints;
         let parents = &self.card.joint_parents;
         let joints = parents
@@ -373,16 +330,56 @@ impl HoldenModel {
             })
             .collect();
         let skeleton = Skeleton { joints };
-        let mut motion = Motion::rest(&skeleton, rate, solved.positions.len() / j.max(1));
+        let mut motion = Motion::rest(&skeleton, f64::from(self.card.frame_rate), solved.positions.len() / j.max(1));
         motion.rotations = solved.local_rotations;
+        let root = parents.iter().position(Option::is_none).unwrap_or(0);
         for (f, frame) in solved.positions.chunks(j).enumerate() {
-            let root = parents.iter().position(Option::is_none).unwrap_or(0);
             motion.translations[f * j + root] = frame[root];
         }
-        if (take.frame_rate - rate).abs() > 1e-6 {
-            motion = motion.resampled(take.frame_rate);
-        }
-        Ok(SolvedCapture { skeleton, motion, matched, missing })
+        let configuration = self.configuration_for(&skeleton);
+        Ok((skeleton, motion, configuration))
+    }
+
+    /// The marker configuration the baseline assumes on its mean skeleton.
+    pub fn assumed_configuration(&self) -> Vec<Vec<Influence>> {
+        let joints = self
+            .card
+            .joint_parents
+            .iter()
+            .enumerate()
+            .map(|(i, &parent)| Joint {
+                name: self.card.joint_names[i].clone(),
+                parent,
+                offset: Vec3::from_array(self.card.rest_offsets[i]),
+                end_site: None,
+            })
+            .collect();
+        self.configuration_for(&Skeleton { joints })
+    }
+
+    /// The marker configuration the baseline assumes: the `cmu41` set's joints, weights
+    /// and offsets for markers it names; any other marker rigidly on the joint nearest its
+    /// mean rest position.
+    fn configuration_for(&self, skeleton: &Skeleton) -> Vec<Vec<Influence>> {
+        let set = MarkerSet::cmu41();
+        let rest_joints = skeleton.rest_positions();
+        self.card
+            .marker_names
+            .iter()
+            .zip(&self.card.rest_markers)
+            .map(|(name, &rest)| match set.index(name) {
+                Some(k) if set.rig == "body24" && self.card.joint_names.len() == rest_joints.len() => {
+                    set.markers[k].influences.clone()
+                }
+                _ => {
+                    let rest = Vec3::from_array(rest);
+                    let joint = (0..rest_joints.len())
+                        .min_by(|&a, &b| rest_joints[a].distance(rest).total_cmp(&rest_joints[b].distance(rest)))
+                        .unwrap_or(0);
+                    vec![Influence { joint, weight: 1.0, offset: rest - rest_joints[joint] }]
+                }
+            })
+            .collect()
     }
 }
 

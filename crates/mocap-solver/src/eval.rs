@@ -25,6 +25,7 @@ use crate::data::{TakeSet, global_joints, skin_markers};
 use crate::inference::ModelError;
 use crate::metrics::{artefact_share, bone_length_std_mm, jitter, joe_deg, jpe_mm, mpe_mm};
 use crate::normalise::{Normalisation, RegistrationStrategy};
+use crate::solver::{MocapSolverModel, SolverStage, SolverTraining, train_mocap_solver};
 use crate::outliers::OutlierStrategy;
 use crate::smoothing::SavitzkyGolay;
 use crate::training::Progress;
@@ -131,20 +132,38 @@ impl Sweep {
     }
 }
 
+/// What a solver gives for a take: global joint transforms per frame (frame-major) and,
+/// when it estimates its own marker configuration, the clean markers it predicts.
+#[derive(Clone, Debug)]
+pub struct Solution {
+    /// Global joint rotations.
+    pub rotations: Vec<Quat>,
+    /// Global joint positions, metres.
+    pub positions: Vec<Vec3>,
+    /// The solver's clean markers (`None`: skinned from the joints with the take's own
+    /// configuration).
+    pub markers: Option<Vec<Vec3>>,
+}
+
 /// Something that solves a take into global joint transforms and markers.
 pub trait Solver: Sync {
-    /// Solves raw markers with the take's marker configuration; returns per frame the global
-    /// joint rotations and positions (frame-major).
+    /// Solves the raw markers of a take.
     ///
     /// # Errors
     /// If the take does not fit the solver.
-    fn solve(
-        &self,
-        set: &TakeSet,
-        take: &TakeRecord,
-        raw: &[Vec3],
-        valid: &[bool],
-    ) -> Result<(Vec<Quat>, Vec<Vec3>), ModelError>;
+    fn solve(&self, set: &TakeSet, take: &TakeRecord, raw: &[Vec3], valid: &[bool]) -> Result<Solution, ModelError>;
+
+    /// What the solver received besides the raw markers, for reports.
+    fn inputs(&self) -> &'static str;
+}
+
+/// Which marker configuration the Holden baseline is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Configuration {
+    /// The take's true configuration (an oracle: a user does not have it).
+    True,
+    /// The training set's mean configuration (what `mocap solve --solver holden` has).
+    Mean,
 }
 
 /// The Holden baseline with its smoothing choice.
@@ -153,18 +172,54 @@ pub struct HoldenSolver<'a> {
     pub model: &'a HoldenModel,
     /// Temporal smoothing of its output.
     pub smoothing: Option<SavitzkyGolay>,
+    /// The marker configuration it is given.
+    pub configuration: Configuration,
 }
 
 impl Solver for HoldenSolver<'_> {
-    fn solve(
-        &self,
-        set: &TakeSet,
-        take: &TakeRecord,
-        raw: &[Vec3],
-        valid: &[bool],
-    ) -> Result<(Vec<Quat>, Vec<Vec3>), ModelError> {
-        let solved = self.model.solve_take(set, take, raw, valid, self.smoothing)?;
-        Ok((solved.global_rotations, solved.positions))
+    fn solve(&self, set: &TakeSet, take: &TakeRecord, raw: &[Vec3], valid: &[bool]) -> Result<Solution, ModelError> {
+        match self.configuration {
+            Configuration::True => {
+                let solved = self.model.solve_take(set, take, raw, valid, self.smoothing)?;
+                Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: None })
+            }
+            Configuration::Mean => {
+                let rest: Vec<Vec3> = self.model.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
+                let solved = self.model.solve(raw, valid, &rest, self.smoothing)?;
+                let configuration = self.model.assumed_configuration();
+                let j = solved.joints;
+                let mut markers = Vec::with_capacity(raw.len());
+                for (r, p) in solved.global_rotations.chunks(j).zip(solved.positions.chunks(j)) {
+                    let world: Vec<(Quat, Vec3)> = r.iter().copied().zip(p.iter().copied()).collect();
+                    markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
+                }
+                Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: Some(markers) })
+            }
+        }
+    }
+
+    fn inputs(&self) -> &'static str {
+        match self.configuration {
+            Configuration::True => "raw markers + the take's true marker configuration",
+            Configuration::Mean => "raw markers + the training set's mean marker configuration",
+        }
+    }
+}
+
+/// MoCap-Solver: raw markers only.
+pub struct MocapSolverSolver<'a> {
+    /// The model.
+    pub model: &'a MocapSolverModel,
+}
+
+impl Solver for MocapSolverSolver<'_> {
+    fn solve(&self, _: &TakeSet, _: &TakeRecord, raw: &[Vec3], valid: &[bool]) -> Result<Solution, ModelError> {
+        let solved = self.model.solve_frames(raw, valid)?;
+        Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: Some(solved.markers) })
+    }
+
+    fn inputs(&self) -> &'static str {
+        "raw markers only"
     }
 }
 
@@ -250,7 +305,7 @@ pub fn evaluate(
         .par_iter()
         .map(|take| {
             let (raw, valid) = corrupt_take(set, take, settings)?;
-            let (rotations, positions) = solver.solve(set, take, &raw, &valid)?;
+            let Solution { rotations, positions, markers } = solver.solve(set, take, &raw, &valid)?;
             let frames = take.frames();
             let (mut gt_r, mut gt_p) = (Vec::with_capacity(frames * j), Vec::with_capacity(frames * j));
             for f in 0..frames {
@@ -259,7 +314,7 @@ pub fn evaluate(
                     gt_p.push(p);
                 }
             }
-            let markers = skin_markers(take, &rotations, &positions, j);
+            let markers = markers.unwrap_or_else(|| skin_markers(take, &rotations, &positions, j));
             let metrics = Metrics {
                 takes: 1,
                 frames,
@@ -368,7 +423,7 @@ pub fn grid(
             let code = normalisation.code();
             let recipe = HoldenTraining { normalisation, ..settings.recipe.clone() };
             let (model, report) = train_holden(&subset, &recipe, &mut |stage, p| progress(&code, stage, p))?;
-            let solver = HoldenSolver { model: &model, smoothing: None };
+            let solver = HoldenSolver { model: &model, smoothing: None, configuration: Configuration::True };
             let metrics = evaluate(&solver, set, test, &settings.eval, &|_| {})?;
             let train_seconds = report.preparation_seconds
                 + report.network.seconds
@@ -377,4 +432,90 @@ pub fn grid(
         }
     }
     Ok(cells)
+}
+
+/// One row of the MoCap-Solver ablation table.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct AblationRow {
+    /// What the row varies.
+    pub name: String,
+    /// Window length, frames.
+    pub window: usize,
+    /// Without the encoders (paper Table 3).
+    pub direct: bool,
+    /// One skeleton and configuration per take.
+    pub aggregate: bool,
+    /// Seconds spent training its model (shared rows: the model's).
+    pub train_seconds: f32,
+    /// Its metrics.
+    pub metrics: Metrics,
+}
+
+/// Settings of [`ablations`].
+#[derive(Clone, Debug)]
+pub struct AblationSettings {
+    /// The reduced recipe every row is trained with (its window and `direct` are replaced
+    /// per row).
+    pub recipe: SolverTraining,
+    /// The evaluation.
+    pub eval: EvalSettings,
+}
+
+/// Trains one MoCap-Solver per variant with the same reduced budget and evaluates each:
+/// the paper's window sizes (Table 2: 16, 32, 64, 128), without the encoders (Table 3), and
+/// per-take aggregation off (the 64-frame model solved window by window). F_MR is trained
+/// once and shared. `progress` gets the row's name, the stage and its progress.
+///
+/// # Errors
+/// If a row cannot be trained or evaluated.
+pub fn ablations(
+    set: &TakeSet,
+    test: &[&TakeRecord],
+    settings: &AblationSettings,
+    scratch: &std::path::Path,
+    progress: &mut dyn FnMut(&str, SolverStage, Option<Progress>),
+) -> Result<Vec<AblationRow>, ModelError> {
+    let variants: [(&str, usize, bool); 5] = [
+        ("window 64 (the paper's)", 64, false),
+        ("window 16", 16, false),
+        ("window 32", 32, false),
+        ("window 128", 128, false),
+        ("without encoders (direct), window 64", 64, true),
+    ];
+    let mut rows = Vec::new();
+    let shared = scratch.join("reliability");
+    for (k, (name, window, direct)) in variants.into_iter().enumerate() {
+        let dir = scratch.join(format!("variant{k}"));
+        std::fs::create_dir_all(&dir).map_err(|source| ModelError::Io { path: dir.clone(), source })?;
+        for ext in ["json", "bpk"] {
+            let from = shared.with_extension(ext);
+            if from.exists() {
+                let to = dir.join("reliability").with_extension(ext);
+                std::fs::copy(&from, &to).map_err(|source| ModelError::Io { path: to, source })?;
+            }
+        }
+        let mut recipe = settings.recipe.clone();
+        recipe.normalisation.window = window;
+        recipe.direct = direct;
+        let (mut model, report) = train_mocap_solver(set, &recipe, Some(&dir), &mut |s, p| progress(name, s, p))?;
+        if !shared.with_extension("json").exists() {
+            model.reliability.0.save(&shared)?;
+        }
+        let train_seconds = report.preparation_seconds + report.stages.iter().map(|s| s.run.seconds).sum::<f32>();
+        let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
+        rows.push(AblationRow { name: name.into(), window, direct, aggregate: true, train_seconds, metrics });
+        if k == 0 {
+            model.card.aggregate = false;
+            let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
+            rows.push(AblationRow {
+                name: "window 64, per-take aggregation off".into(),
+                window,
+                direct,
+                aggregate: false,
+                train_seconds,
+                metrics,
+            });
+        }
+    }
+    Ok(rows)
 }

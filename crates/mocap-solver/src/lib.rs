@@ -20,13 +20,18 @@ Savitzky-Golay filter, [`eval`] the harness and [`metrics`] the numbers.
 #![deny(missing_docs)]
 
 pub mod baseline;
+pub mod capture;
 pub mod data;
+pub mod encoders;
 pub mod eval;
 pub mod inference;
+pub mod kinematics;
 pub mod metrics;
 pub mod model;
 pub mod normalise;
 pub mod outliers;
 pub mod registration;
+pub mod skeletal;
 pub mod smoothing;
+pub mod solver;
 pub mod training;

@@ -6,11 +6,15 @@ use crate::plot;
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use mocap_solver::baseline::{HoldenModel, HoldenTraining, Stage};
+use mocap_solver::capture::Model;
 use mocap_solver::data::TakeSet;
 use mocap_solver::eval::{
-    EvalSettings, GridCell, GridSettings, HoldenSolver, Metrics, Protocol, Sweep, evaluate, grid, test_takes,
+    Configuration, EvalSettings, GridCell, GridSettings, HoldenSolver, Metrics, MocapSolverSolver, Protocol, Solver,
+    Sweep, evaluate, grid, test_takes,
 };
 use mocap_solver::smoothing::SavitzkyGolay;
+use mocap_solver::eval::{AblationSettings, ablations};
+use mocap_solver::solver::{MocapSolverModel, SolverTraining};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::io::Write as _;
@@ -22,12 +26,13 @@ pub struct EvalArgs {
     /// validation split if there is none), the train split is used by --grid.
     #[arg(long, value_name = "DIR")]
     pub data: PathBuf,
-    /// Model folder to evaluate (`mocap train --out`); default: the model shipped in the
-    /// binary.
+    /// Model folder to evaluate (`mocap train --out`, either solver); default: the shipped
+    /// MoCap-Solver, beside the shipped Holden baseline. A Holden model is evaluated twice:
+    /// with each take's true marker configuration and with the training set's mean one.
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
-    /// Also evaluate this baseline, side by side on the same corrupted input (the shipped
-    /// Holden 2018 model).
+    /// With --model: also evaluate this baseline, side by side on the same corrupted input
+    /// (the shipped Holden 2018 model).
     #[arg(long, value_enum)]
     pub baseline: Option<Baseline>,
     /// Corruption protocol: ours (reference markers corrupted too), paper (reference markers
@@ -43,11 +48,20 @@ pub struct EvalArgs {
     /// outlier x registration strategy (O0/O1/O2 x R0/R1/R2) and evaluate each.
     #[arg(long, conflicts_with = "sweep")]
     pub grid: bool,
+    /// The MoCap-Solver ablations (paper Tables 2 and 3, and per-take aggregation): train one
+    /// model per variant (windows 16, 32, 64, 128; without the encoders) with the same
+    /// reduced budget on --grid-takes training takes, and evaluate each (the 64-frame model
+    /// also with aggregation off).
+    #[arg(long, conflicts_with_all = ["sweep", "grid"])]
+    pub ablations: bool,
+    /// Minutes of network training per ablation row.
+    #[arg(long, default_value_t = 4.0, requires = "ablations")]
+    pub ablation_minutes: f64,
     /// Training steps per grid cell.
     #[arg(long, default_value_t = 3000, requires = "grid")]
     pub grid_steps: usize,
     /// Training takes per grid cell (spread over the train split).
-    #[arg(long, default_value_t = 400, requires = "grid")]
+    #[arg(long, default_value_t = 400)]
     pub grid_takes: usize,
     /// Evaluate at most this many test takes (spread over the split); default all.
     #[arg(long, value_name = "N")]
@@ -105,6 +119,8 @@ impl SweepChoice {
 #[derive(Serialize)]
 pub struct Row {
     pub solver: String,
+    /// What the solver received besides the raw markers.
+    pub inputs: &'static str,
     pub protocol: &'static str,
     /// The swept value, for sweeps.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -134,13 +150,32 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     if test.is_empty() {
         bail!("{}: no test or validation takes to evaluate on", args.data.display());
     }
-    let mut solvers: Vec<(String, HoldenModel)> = Vec::new();
+    if args.ablations {
+        return run_ablations(args, &set, &test, quiet);
+    }
+    let mut models: Vec<(String, Model)> = Vec::new();
     match &args.model {
-        Some(dir) => solvers.push((display_name(dir), HoldenModel::load(dir)?)),
-        None => solvers.push(("holden (shipped)".into(), HoldenModel::embedded()?)),
+        Some(dir) => models.push((display_name(dir), Model::load(dir)?)),
+        None => {
+            models.push(("mocap-solver (shipped)".into(), Model::MocapSolver(Box::new(MocapSolverModel::embedded()?))));
+            models.push(("holden (shipped)".into(), Model::Holden(Box::new(HoldenModel::embedded()?))));
+        }
     }
     if let (Some(Baseline::Holden), Some(_)) = (args.baseline, &args.model) {
-        solvers.push(("holden (shipped)".into(), HoldenModel::embedded()?));
+        models.push(("holden (shipped)".into(), Model::Holden(Box::new(HoldenModel::embedded()?))));
+    }
+    let mut solvers: Vec<(String, Box<dyn Solver + '_>)> = Vec::new();
+    for (name, model) in &models {
+        match model {
+            Model::MocapSolver(m) => solvers.push((name.clone(), Box::new(MocapSolverSolver { model: m }))),
+            Model::Holden(h) => {
+                let smoothing = if args.no_smoothing { None } else { h.card.smoothing };
+                for (configuration, what) in [(Configuration::True, "true config"), (Configuration::Mean, "mean config")] {
+                    let solver = HoldenSolver { model: h, smoothing, configuration };
+                    solvers.push((format!("{name}, {what}"), Box::new(solver)));
+                }
+            }
+        }
     }
     let protocols: &[Protocol] = match args.protocol {
         ProtocolChoice::Ours => &[Protocol::Ours],
@@ -161,21 +196,20 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
         };
         let total = (solvers.len() * runs.len() * test.len()) as u64;
         let bar = progress_bar(total, "takes", quiet);
-        for (name, model) in &solvers {
-            let smoothing = if args.no_smoothing { None } else { model.card.smoothing };
-            let solver = HoldenSolver { model, smoothing };
+        for (name, solver) in &solvers {
             for (protocol, value, corruption) in &runs {
                 bar.set_message(format!("{protocol} {}", value.map_or(String::new(), |v| v.to_string())));
                 let offset = bar.position();
                 let settings = EvalSettings { corruption: corruption.clone(), seed: args.seed };
-                let metrics = evaluate(&solver, &set, &test, &settings, &|n| bar.set_position(offset + n as u64))?;
-                rows.push(Row { solver: name.clone(), protocol, value: *value, metrics });
+                let metrics =
+                    evaluate(solver.as_ref(), &set, &test, &settings, &|n| bar.set_position(offset + n as u64))?;
+                rows.push(Row { solver: name.clone(), inputs: solver.inputs(), protocol, value: *value, metrics });
             }
         }
         bar.finish_and_clear();
     }
 
-    let markdown = markdown(args, sweep, &rows, &cells, smoothing_note(args, &solvers));
+    let markdown = markdown(args, sweep, &rows, &cells, smoothing_note(args, &models));
     if args.json {
         let report = Report { data: &args.data, seed: args.seed, sweep, rows: &rows, grid: &cells };
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -202,16 +236,87 @@ fn display_name(dir: &Path) -> String {
     dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned())
 }
 
-fn smoothing_note(args: &EvalArgs, solvers: &[(String, HoldenModel)]) -> String {
-    if args.no_smoothing {
-        return "no smoothing".into();
-    }
-    match solvers.first().and_then(|(_, m)| m.card.smoothing) {
-        Some(SavitzkyGolay { half_width, order }) => {
-            format!("Savitzky-Golay smoothing ({} frames, order {order})", 2 * half_width + 1)
+fn smoothing_note(args: &EvalArgs, models: &[(String, Model)]) -> String {
+    let holden = models.iter().find_map(|(_, m)| match m {
+        Model::Holden(h) => Some(h.card.smoothing),
+        Model::MocapSolver(_) => None,
+    });
+    let ms = "MoCap-Solver: overlapping windows blended, no filter";
+    match holden {
+        None => ms.into(),
+        Some(_) if args.no_smoothing => format!("{ms}; Holden: no smoothing"),
+        Some(Some(SavitzkyGolay { half_width, order })) => {
+            format!("{ms}; Holden: Savitzky-Golay smoothing ({} frames, order {order})", 2 * half_width + 1)
         }
-        None => "no smoothing".into(),
+        Some(None) => format!("{ms}; Holden: no smoothing"),
     }
+}
+
+fn run_ablations(
+    args: &EvalArgs,
+    set: &TakeSet,
+    test: &[&mocap_synth::shard::TakeRecord],
+    quiet: bool,
+) -> anyhow::Result<()> {
+    let mut recipe = SolverTraining { max_takes: args.grid_takes, ..SolverTraining::default() };
+    recipe.scale_time(60.0 * args.ablation_minutes / recipe.budget_seconds());
+    let protocol = match args.protocol {
+        ProtocolChoice::Paper => Protocol::Paper,
+        _ => Protocol::Ours,
+    };
+    let settings = AblationSettings { recipe, eval: EvalSettings { corruption: protocol.corruption(), seed: args.seed } };
+    let scratch = tempfile::tempdir().context("cannot make a scratch folder")?;
+    let bar = progress_bar(5000, "permille of rows", quiet);
+    let mut row = 0u64;
+    let mut last = String::new();
+    let rows = ablations(set, test, &settings, scratch.path(), &mut |name, stage, p| {
+        if name != last {
+            if !last.is_empty() {
+                row += 1;
+            }
+            last = name.to_owned();
+        }
+        bar.set_message(format!("{name}: {}", stage.name()));
+        bar.set_position(row * 1000 + (1000.0 * p.map_or(0.0, |p| p.done)) as u64);
+    })?;
+    bar.finish_and_clear();
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "# MoCap-Solver ablations on {} ({} takes, seed {}, protocol {})\n\nEvery row trained with the same \
+         reduced budget: {:.1} min of networks on {} training takes.\n",
+        args.data.display(),
+        test.len(),
+        args.seed,
+        protocol.name(),
+        args.ablation_minutes,
+        args.grid_takes
+    );
+    let _ = writeln!(s, "| variant | train s | JPE mm | JOE deg | MPE mm | frames > 30 mm | bone std mm |\n|---|---:|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        let m = &r.metrics;
+        let _ = writeln!(
+            s,
+            "| {} | {:.0} | {:.1} | {:.2} | {:.1} | {:.1}% | {:.2} |",
+            r.name,
+            r.train_seconds,
+            m.jpe_mm,
+            m.joe_deg,
+            m.mpe_mm,
+            100.0 * m.artefact_share,
+            m.bone_std_mm
+        );
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+    } else {
+        print!("{s}");
+    }
+    if let Some(path) = &args.report {
+        mocap_formats::write_atomically(path, |out| Ok(out.write_all(s.as_bytes())?))
+            .with_context(|| format!("{}: cannot write the report", path.display()))?;
+    }
+    Ok(())
 }
 
 fn run_grid(
@@ -293,9 +398,9 @@ fn markdown(args: &EvalArgs, sweep: Option<Sweep>, rows: &[Row], cells: &[GridCe
             }
         }
         None => {
-            let _ = writeln!(s, "| solver | protocol {header}\n|---|---{rule}");
+            let _ = writeln!(s, "| solver | input | protocol {header}\n|---|---|---{rule}");
             for r in rows {
-                let _ = writeln!(s, "| {} | {} {}", r.solver, r.protocol, metrics(&r.metrics));
+                let _ = writeln!(s, "| {} | {} | {} {}", r.solver, r.inputs, r.protocol, metrics(&r.metrics));
             }
         }
     }

@@ -1,11 +1,14 @@
-//! `mocap train`: trains the Holden 2018 baseline (and its F_MR for R2) on `mocap synth`
-//! shards and writes a model folder (mocap_solver::baseline).
+//! `mocap train`: trains MoCap-Solver (F_MR, the three encoders, the solver;
+//! mocap_solver::solver) or the Holden 2018 baseline (mocap_solver::baseline) on `mocap synth`
+//! shards and writes a model folder.
 
 use super::progress_bar;
 use anyhow::{Context, bail};
 use clap::Args;
 use mocap_solver::baseline::{HoldenTraining, train_holden};
+use mocap_solver::capture::SolverKind;
 use mocap_solver::data::TakeSet;
+use mocap_solver::solver::{SolverTraining, train_mocap_solver};
 use mocap_solver::normalise::RegistrationStrategy;
 use mocap_solver::outliers::OutlierStrategy;
 use std::path::{Path, PathBuf};
@@ -21,11 +24,35 @@ pub struct TrainArgs {
     /// Replace an existing model folder.
     #[arg(long)]
     pub force: bool,
-    /// Stop after this many minutes of training the network, whatever --steps says (the
-    /// learning-rate decay follows the budget). 0: no limit.
+    /// Which solver to train: mocap-solver (the default) or holden.
+    #[arg(long, default_value = "mocap-solver", value_parser = parse_solver)]
+    pub solver: SolverKind,
+    /// Time budget in minutes for the networks, whatever the step counts say (each
+    /// learning-rate decay follows its budget). MoCap-Solver splits it over its stages in
+    /// the shipped recipe's proportions (skeleton 2.5%, configuration 6.5%, motion 25%,
+    /// solver 66%); the Holden baseline spends it on its network. 0: the recipe's own
+    /// budgets (MoCap-Solver: 60 min) or no limit (Holden).
     #[arg(long, value_name = "MIN", default_value_t = 0.0)]
     pub minutes: f64,
-    /// Optimiser steps of the baseline network.
+    /// MoCap-Solver: folder for checkpoints (default: OUT.checkpoints beside the model);
+    /// an interrupted run started again with the same folder resumes where it stopped.
+    #[arg(long, value_name = "DIR")]
+    pub checkpoints: Option<PathBuf>,
+    /// MoCap-Solver: frames per window (a multiple of 4; the paper's 64).
+    #[arg(long, default_value_t = 64)]
+    pub window: usize,
+    /// MoCap-Solver: predict skeleton, configuration and motion directly, without the
+    /// encoders (the paper's Table 3 ablation).
+    #[arg(long)]
+    pub direct: bool,
+    /// MoCap-Solver: solve each window with its own skeleton and configuration instead of
+    /// one per take.
+    #[arg(long)]
+    pub no_aggregate: bool,
+    /// Train on at most this many takes of the train split (spread over it); 0: all.
+    #[arg(long, default_value_t = 0)]
+    pub max_takes: usize,
+    /// Holden: optimiser steps of the baseline network.
     #[arg(long, default_value_t = HoldenTraining::default().network.steps)]
     pub steps: usize,
     /// Optimiser steps of F_MR.
@@ -72,11 +99,76 @@ pub fn parse_registration(s: &str) -> Result<RegistrationStrategy, String> {
     }
 }
 
+fn parse_solver(s: &str) -> Result<SolverKind, String> {
+    s.parse()
+}
+
 pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     if args.out.exists() && !args.force {
         bail!("{}: already exists (pass --force to replace it)", args.out.display());
     }
     let set = TakeSet::load_dir(&args.data).map_err(|e| anyhow::anyhow!(e))?;
+    match args.solver {
+        SolverKind::MocapSolver => run_mocap_solver(args, &set, quiet),
+        SolverKind::Holden => run_holden(args, &set, quiet),
+    }
+}
+
+fn run_mocap_solver(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Result<()> {
+    if args.window < 8 || !args.window.is_multiple_of(4) {
+        bail!("--window {}: use a multiple of 4, at least 8", args.window);
+    }
+    let mut recipe = SolverTraining::default();
+    recipe.normalisation.outliers = args.outliers;
+    recipe.normalisation.registration = args.registration;
+    recipe.normalisation.window = args.window;
+    recipe.direct = args.direct;
+    recipe.aggregate = !args.no_aggregate;
+    recipe.max_takes = args.max_takes;
+    recipe.reliability = recipe.reliability.with_steps(args.reliability_steps).with_seed(args.seed);
+    recipe.solver = recipe.solver.with_seed(args.seed);
+    if args.minutes > 0.0 {
+        recipe.scale_time(60.0 * args.minutes / recipe.budget_seconds());
+    }
+    let checkpoints = args.checkpoints.clone().unwrap_or_else(|| {
+        let name = args.out.file_name().map_or_else(|| "model".into(), |n| n.to_string_lossy().into_owned());
+        args.out.with_file_name(format!("{name}.checkpoints"))
+    });
+    let bar = progress_bar(1000, "permille", quiet);
+    let (model, report) = train_mocap_solver(set, &recipe, Some(&checkpoints), &mut |stage, progress| {
+        let name = stage.name();
+        match progress {
+            Some(p) => {
+                bar.set_position((1000.0 * p.done) as u64);
+                bar.set_message(format!("{name} {:.3}", p.loss));
+            }
+            None => {
+                bar.set_message(name);
+                bar.set_position(0);
+            }
+        }
+    })?;
+    bar.finish_and_clear();
+    write_model_dir(&args.out, |dir| model.save(dir).map_err(anyhow::Error::from))?;
+    if !quiet {
+        eprintln!("trained on {} takes, {} windows ({:.0} s preparing them):", report.takes, report.windows, report.preparation_seconds);
+        for s in &report.stages {
+            eprintln!(
+                "  {:<9} {:>6} steps in {:>5.0} s ({:.1} ms/step), final loss {:.4}{}",
+                s.stage,
+                s.run.steps,
+                s.run.seconds,
+                s.run.step_ms,
+                s.run.losses.last().map_or(f32::NAN, |l| l.1),
+                if s.resumed { " (resumed)" } else { "" }
+            );
+        }
+        eprintln!("wrote {} (checkpoints in {}, safe to delete)", args.out.display(), checkpoints.display());
+    }
+    Ok(())
+}
+
+fn run_holden(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Result<()> {
     let mut recipe = HoldenTraining::default();
     recipe.normalisation.outliers = args.outliers;
     recipe.normalisation.registration = args.registration;
@@ -92,7 +184,7 @@ pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
         .with_seed(args.seed);
 
     let bar = progress_bar(1000, "permille", quiet);
-    let (model, report) = train_holden(&set, &recipe, &mut |stage, progress| {
+    let (model, report) = train_holden(set, &recipe, &mut |stage, progress| {
         let name = stage.name();
         bar.set_message(name);
         match progress {

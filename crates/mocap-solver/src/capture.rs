@@ -1,0 +1,353 @@
+/*!
+One call solves a labelled marker capture, whichever solver: `mocap solve`, the C ABI and
+the Blender add-on all go through [`Model::solve_capture`], so a new solver reaches every
+one of them without code of its own.
+
+The capture's labels are matched to the model's markers (case-insensitive, any `Subject:`
+prefix ignored); a model marker the capture lacks is occluded for the whole take, and points
+the model does not know are ignored (and named in [`SolvedCapture::ignored`]). The capture
+is solved at the model's frame rate and everything is resampled back, so the result covers
+every frame of the capture at its own rate.
+*/
+
+use crate::baseline::HoldenModel;
+use crate::inference::ModelError;
+use crate::registration::marker_reliability;
+use crate::solver::MocapSolverModel;
+use mocap_core::{MarkerTake, Motion, Quat, Skeleton, Vec3, split_subject};
+use mocap_synth::markerset::Influence;
+use std::path::Path;
+
+/// Which solver a model is.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum SolverKind {
+    /// MoCap-Solver (Chen et al. 2021): skeleton, marker configuration and motion from the
+    /// raw markers, the default.
+    MocapSolver,
+    /// The Holden 2018 per-frame baseline with the training set's mean marker configuration.
+    Holden,
+}
+
+impl SolverKind {
+    /// The solver front ends use unless told otherwise.
+    pub const DEFAULT: SolverKind = SolverKind::Holden;
+
+    /// The name used on command lines and in reports: `mocap-solver`, `holden`.
+    pub fn name(self) -> &'static str {
+        match self {
+            SolverKind::MocapSolver => "mocap-solver",
+            SolverKind::Holden => "holden",
+        }
+    }
+}
+
+impl std::str::FromStr for SolverKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "mocap-solver" | "mocapsolver" | "ms" => Ok(SolverKind::MocapSolver),
+            "holden" | "holden2018" => Ok(SolverKind::Holden),
+            _ => Err(format!("{s:?}: expected mocap-solver or holden")),
+        }
+    }
+}
+
+/// A trained solver of either kind.
+#[derive(Debug)]
+pub enum Model {
+    /// MoCap-Solver.
+    MocapSolver(Box<MocapSolverModel>),
+    /// The Holden baseline.
+    Holden(Box<HoldenModel>),
+}
+
+/// How to solve.
+#[derive(Clone, Copy, Debug)]
+pub struct SolveOptions {
+    /// Temporal smoothing where the model has a default filter (the Holden baseline's
+    /// Savitzky-Golay; MoCap-Solver blends overlapping windows instead).
+    pub smoothing: bool,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions { smoothing: true }
+    }
+}
+
+/// A capture solved into a skeleton animation and clean markers.
+#[derive(Clone, Debug)]
+pub struct SolvedCapture {
+    /// The solver that produced it.
+    pub solver: SolverKind,
+    /// The solved skeleton (constant bone lengths over the take).
+    pub skeleton: Skeleton,
+    /// Local rotations and the root's path, every frame of the capture at its rate.
+    pub motion: Motion,
+    /// The clean markers: the capture's labels, frames and rate; the model's markers
+    /// skinned from the solved skeleton (gaps filled, every frame valid), other points
+    /// passed through as captured. Residuals hold the solve's distance from each captured
+    /// position, metres (0 where the capture had no position).
+    pub clean_markers: MarkerTake,
+    /// Per frame and per label of the capture: confidence in [0, 1] that the clean marker
+    /// is where the true one is (the paper's equation 3-5 of its distance to the captured
+    /// position; 0 where the capture had none; 1 for points passed through).
+    pub confidence: Vec<f32>,
+    /// The marker configuration: for each model marker, its joints, weights and offsets
+    /// (in the joint's rest frame, metres).
+    pub configuration: Vec<Vec<Influence>>,
+    /// Model markers found in the capture: (model name, capture label).
+    pub matched: Vec<(String, String)>,
+    /// Model markers the capture lacks (solved as always occluded).
+    pub missing: Vec<String>,
+    /// Capture labels the model does not know (passed through, not solved).
+    pub ignored: Vec<String>,
+    /// The model's marker names, in its order.
+    pub model_markers: Vec<String>,
+}
+
+impl SolvedCapture {
+    /// Each bone's length (joint name, metres), the root excluded.
+    pub fn bone_lengths(&self) -> Vec<(String, f32)> {
+        self.skeleton
+            .joints
+            .iter()
+            .filter(|j| j.parent.is_some())
+            .map(|j| (j.name.clone(), j.offset.length()))
+            .collect()
+    }
+
+    /// Mean confidence of each capture label over the take.
+    pub fn mean_confidence(&self) -> Vec<f32> {
+        let n = self.clean_markers.labels.len();
+        let frames = self.clean_markers.frames.max(1) as f32;
+        (0..n).map(|m| self.confidence.iter().skip(m).step_by(n.max(1)).sum::<f32>() / frames).collect()
+    }
+}
+
+impl Model {
+    /// The model of `kind` shipped inside the binary.
+    ///
+    /// # Errors
+    /// Never for a correctly built crate.
+    pub fn embedded(kind: SolverKind) -> Result<Model, ModelError> {
+        Ok(match kind {
+            SolverKind::MocapSolver => Model::MocapSolver(Box::new(MocapSolverModel::embedded()?)),
+            SolverKind::Holden => Model::Holden(Box::new(HoldenModel::embedded()?)),
+        })
+    }
+
+    /// Loads a model folder of either kind (its `model.json` says which).
+    ///
+    /// # Errors
+    /// If the folder does not hold a model.
+    pub fn load(dir: &Path) -> Result<Model, ModelError> {
+        let card = dir.join("model.json");
+        let json = std::fs::read_to_string(&card).map_err(|source| ModelError::Io { path: card.clone(), source })?;
+        let kind: serde_json::Value =
+            serde_json::from_str(&json).map_err(|e| ModelError::Json { path: card.clone(), message: e.to_string() })?;
+        match kind.get("kind").and_then(|k| k.as_str()) {
+            Some(crate::baseline::KIND) => Ok(Model::Holden(Box::new(HoldenModel::load(dir)?))),
+            Some(crate::solver::KIND) => Ok(Model::MocapSolver(Box::new(MocapSolverModel::load(dir)?))),
+            other => Err(ModelError::Incompatible(format!(
+                "{}: unknown model kind {other:?} (expected {:?} or {:?})",
+                card.display(),
+                crate::solver::KIND,
+                crate::baseline::KIND
+            ))),
+        }
+    }
+
+    /// Which solver this is.
+    pub fn kind(&self) -> SolverKind {
+        match self {
+            Model::MocapSolver(_) => SolverKind::MocapSolver,
+            Model::Holden(_) => SolverKind::Holden,
+        }
+    }
+
+    /// The model's marker names, in its order.
+    pub fn marker_names(&self) -> &[String] {
+        match self {
+            Model::MocapSolver(m) => &m.card.marker_names,
+            Model::Holden(m) => &m.card.marker_names,
+        }
+    }
+
+    /// The model's joint names, in its order.
+    pub fn joint_names(&self) -> &[String] {
+        match self {
+            Model::MocapSolver(m) => &m.card.joint_names,
+            Model::Holden(m) => &m.card.joint_names,
+        }
+    }
+
+    /// The frame rate the model solves at.
+    pub fn frame_rate(&self) -> f64 {
+        f64::from(match self {
+            Model::MocapSolver(m) => m.card.frame_rate,
+            Model::Holden(m) => m.card.frame_rate,
+        })
+    }
+
+    /// Solves a labelled capture (see the module documentation).
+    ///
+    /// # Errors
+    /// If fewer than half of the model's markers, or none of its reference markers, are in
+    /// the capture, or the capture has no frames.
+    pub fn solve_capture(&self, take: &MarkerTake, options: &SolveOptions) -> Result<SolvedCapture, ModelError> {
+        let names = self.marker_names();
+        let labels = match_labels(names, &take.labels);
+        let m = names.len();
+        let references = match self {
+            Model::MocapSolver(s) => &s.card.reference_markers,
+            Model::Holden(h) => &h.card.reference_markers,
+        };
+        if labels.matched.len() * 2 < m || references.iter().all(|&r| labels.columns[r].is_none()) {
+            return Err(ModelError::Incompatible(format!(
+                "the capture has {} of the model's {m} markers (missing: {}); its labels are: {}",
+                labels.matched.len(),
+                labels.missing.join(" "),
+                take.labels.join(" ")
+            )));
+        }
+        if take.frames == 0 || !(take.frame_rate.is_finite() && take.frame_rate > 0.0) {
+            return Err(ModelError::Incompatible(format!(
+                "the capture has {} frames at {} Hz: nothing to solve",
+                take.frames, take.frame_rate
+            )));
+        }
+        let rate = self.frame_rate();
+        let resample = (take.frame_rate - rate).abs() > 1e-6;
+        let at_rate = if resample { take.resampled(rate) } else { take.clone() };
+        let (markers, valid) = gather(&at_rate, &labels.columns);
+        let (skeleton, motion, configuration) = match self {
+            Model::MocapSolver(s) => s.solve_markers(&markers, &valid)?,
+            Model::Holden(h) => {
+                let smoothing = if options.smoothing { h.card.smoothing } else { None };
+                h.solve_markers(&markers, &valid, smoothing)?
+            }
+        };
+        let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
+        fit_frame_count(&mut motion, take.frames);
+        let (clean_markers, confidence) = clean_markers(take, &labels.columns, &skeleton, &motion, &configuration);
+        Ok(SolvedCapture {
+            solver: self.kind(),
+            skeleton,
+            motion,
+            clean_markers,
+            confidence,
+            configuration,
+            matched: labels.matched,
+            missing: labels.missing,
+            ignored: labels.ignored,
+            model_markers: names.to_vec(),
+        })
+    }
+}
+
+/// How a capture's labels map onto a model's markers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LabelMatch {
+    /// For each model marker, the capture column holding it.
+    pub columns: Vec<Option<usize>>,
+    /// (model name, capture label) of each marker found.
+    pub matched: Vec<(String, String)>,
+    /// Model markers not in the capture.
+    pub missing: Vec<String>,
+    /// Capture labels that are no model marker.
+    pub ignored: Vec<String>,
+}
+
+/// Matches labels case-insensitively, any `Subject:` prefix ignored; the first capture
+/// column of a name wins.
+pub fn match_labels(model: &[String], capture: &[String]) -> LabelMatch {
+    let key = |s: &str| split_subject(s).1.trim().to_ascii_uppercase();
+    let keys: Vec<String> = capture.iter().map(|l| key(l)).collect();
+    let columns: Vec<Option<usize>> = model.iter().map(|name| keys.iter().position(|k| *k == key(name))).collect();
+    let matched = columns.iter().zip(model).filter_map(|(c, n)| c.map(|c| (n.clone(), capture[c].clone()))).collect();
+    let missing = columns.iter().zip(model).filter(|(c, _)| c.is_none()).map(|(_, n)| n.clone()).collect();
+    let ignored = (0..capture.len()).filter(|c| !columns.contains(&Some(*c))).map(|c| capture[c].clone()).collect();
+    LabelMatch { columns, matched, missing, ignored }
+}
+
+/// The model's markers of every frame (frame-major), zero and invalid where the capture
+/// has no position.
+fn gather(take: &MarkerTake, columns: &[Option<usize>]) -> (Vec<Vec3>, Vec<bool>) {
+    let n = take.labels.len();
+    let mut markers = Vec::with_capacity(take.frames * columns.len());
+    let mut valid = Vec::with_capacity(take.frames * columns.len());
+    for f in 0..take.frames {
+        for c in columns {
+            let cell = c.map(|c| f * n + c).filter(|&i| take.valid[i]);
+            valid.push(cell.is_some());
+            markers.push(cell.map_or(Vec3::ZERO, |i| take.positions[i]));
+        }
+    }
+    (markers, valid)
+}
+
+/// Resampling can give one frame more or less than the capture: repeat or drop the last.
+fn fit_frame_count(motion: &mut Motion, frames: usize) {
+    let j = motion.joint_count;
+    if j == 0 {
+        return;
+    }
+    let have = motion.frame_count();
+    if have > frames {
+        motion.rotations.truncate(frames * j);
+        motion.translations.truncate(frames * j);
+    }
+    for _ in have..frames {
+        let (r, t) = (motion.rotations[(have - 1) * j..have * j].to_vec(), motion.translations[(have - 1) * j..have * j].to_vec());
+        motion.rotations.extend(r);
+        motion.translations.extend(t);
+    }
+}
+
+/// Skins the model's markers from the solved animation into a copy of the capture.
+fn clean_markers(
+    take: &MarkerTake,
+    columns: &[Option<usize>],
+    skeleton: &Skeleton,
+    motion: &Motion,
+    configuration: &[Vec<Influence>],
+) -> (MarkerTake, Vec<f32>) {
+    let mut clean = take.clone();
+    let n = take.labels.len();
+    let mut confidence = vec![1.0f32; take.frames * n];
+    for f in 0..take.frames {
+        let world = motion.world_transforms(skeleton, f);
+        for (marker, column) in columns.iter().enumerate() {
+            let Some(c) = *column else { continue };
+            let p = skin(&configuration[marker], &world);
+            let i = f * n + c;
+            let distance = if take.valid[i] { take.positions[i].distance(p) } else { f32::INFINITY };
+            confidence[i] = if distance.is_finite() { marker_reliability(distance) } else { 0.0 };
+            clean.positions[i] = p;
+            clean.valid[i] = true;
+            clean.residuals[i] = if distance.is_finite() { distance } else { 0.0 };
+        }
+    }
+    (clean, confidence)
+}
+
+/// One marker by linear blend skinning: `sum_k w_k (R_k offset_k + p_k)`.
+pub fn skin(influences: &[Influence], world: &[(Quat, Vec3)]) -> Vec3 {
+    influences.iter().map(|i| (world[i.joint].0 * i.offset + world[i.joint].1) * i.weight).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_match_without_case_or_subject() {
+        let model = ["LFWT".to_string(), "RFWT".to_string(), "STRN".to_string()];
+        let capture = ["Sub:lfwt".to_string(), "EXTRA".to_string(), "RFWT".to_string()];
+        let m = match_labels(&model, &capture);
+        assert_eq!(m.columns, vec![Some(0), Some(2), None]);
+        assert_eq!(m.missing, vec!["STRN".to_string()]);
+        assert_eq!(m.ignored, vec!["EXTRA".to_string()]);
+    }
+}

@@ -1,0 +1,1334 @@
+/*!
+MoCap-Solver as a whole (paper section 3): training the three encoders and the solver on
+synthetic takes, saving and loading the model, and solving raw markers.
+
+# Windows
+A take is cut into windows of `window` frames twice, starting at frame 0 and at frame
+`window / 2`, so windows start every half window and overlap by half (the paper's 64 frames
+with 32 of overlap). Each pass is normalised like the baseline's takes ([`crate::normalise`]:
+O2 outlier replacement, R2 registration with F_MR), so the solver sees at run time what it saw
+in training. The networks work in each window's registered frame.
+
+# Per-window targets
+- motion: per frame, every joint's local rotation (the root's: its rotation in the window
+  frame) as a quaternion `(x, y, z, w)` made sign-continuous, then the root's position:
+  `4 J + 3` channels;
+- skeleton: each joint's rest offset from its parent, `3 J`;
+- configuration: each marker's offset in each of its `slots` skinning joints, `3 M slots`;
+- the clean markers and the joint positions of the window, for the marker and joint losses.
+
+# Solving a take
+Windows are solved in batches; with per-take aggregation (on by default, beyond the paper)
+the skeleton and configuration codes of all windows are reduced to their per-dimension
+median and decoded once, so bone lengths are constant over the take, and every window's
+motion is decoded against that skeleton. Windows are mapped back to global coordinates and
+blended where they overlap with triangular weights (rotations by normalised weighted sum).
+
+# A model folder
+`model.json` (the [`SolverCard`]), `networks.bpk` (the four networks, f16),
+`reliability.bpk` + `reliability.json` (F_MR).
+*/
+
+use crate::capture::skin;
+use crate::data::{TakeSet, clean_takes, global_joints, reliability_examples};
+use crate::encoders::{ConfigAe, Hierarchy, MotionAe, NetworkSizes, SkeletonAe, SolverNet, SolverWidths};
+use crate::inference::{ModelError, Network, ReliabilityNet};
+use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
+use crate::model::{Standardiser, values};
+use crate::normalise::{Normalisation, RegistrationInputs, clean_take, register_take};
+use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
+use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
+use burn::optim::decay::WeightDecayConfig;
+use burn::optim::{AdamConfig, GradientsParams};
+use burn::prelude::*;
+use burn::store::{BurnpackStore, HalfPrecisionAdapter, ModuleSnapshot};
+use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
+use mocap_synth::markerset::Influence;
+use mocap_synth::shard::{NO_JOINT, Split, TakeRecord};
+use rayon::prelude::*;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The `kind` of a MoCap-Solver [`SolverCard`].
+pub const KIND: &str = "mocap-solver";
+
+/// The paper's body-part loss weights: head, shoulder, arm, wrist, torso, thigh, feet.
+pub const PART_WEIGHTS: [f32; 7] = [8.0, 4.0, 6.0, 10.0, 4.0, 6.0, 10.0];
+
+/// Standardisations of the networks' inputs and outputs, fitted on the training windows.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct Standardisers {
+    /// Solver input: one window of markers and validity.
+    pub input: Standardiser,
+    /// Skeleton offsets.
+    pub skeleton: Standardiser,
+    /// Marker configuration.
+    pub config: Standardiser,
+    /// Motion channels (per channel, over frames).
+    pub motion: Standardiser,
+}
+
+/// What a model folder's `model.json` says.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct SolverCard {
+    /// [`KIND`].
+    pub kind: String,
+    /// Marker names, in the networks' order.
+    pub marker_names: Vec<String>,
+    /// Body part of each marker (index into [`PART_WEIGHTS`]).
+    pub marker_body_parts: Vec<u8>,
+    /// Joint names.
+    pub joint_names: Vec<String>,
+    /// Parent of each joint (the root first).
+    pub joint_parents: Vec<Option<usize>>,
+    /// Body part of each joint.
+    pub joint_body_parts: Vec<u8>,
+    /// Indices of the reference markers.
+    pub reference_markers: Vec<usize>,
+    /// Their rest layout, metres.
+    pub reference_rest: Vec<[f32; 3]>,
+    /// How markers are normalised (window length included).
+    pub normalisation: Normalisation,
+    /// Frame rate takes are solved at.
+    pub frame_rate: f32,
+    /// The marker set's skinning joints and weights.
+    pub skin: SkinLayout,
+    /// Network sizes.
+    pub sizes: NetworkSizes,
+    /// The solver predicts skeleton, configuration and motion directly (no encoders).
+    pub direct: bool,
+    /// One skeleton and configuration per take.
+    pub aggregate: bool,
+    /// Standardisations.
+    pub standardisers: Standardisers,
+    /// What training measured.
+    pub training: serde_json::Value,
+}
+
+impl SolverCard {
+    /// The reference layout registration fits to.
+    pub fn layout(&self) -> ReferenceLayout {
+        ReferenceLayout {
+            markers: self.reference_markers.clone(),
+            rest: self.reference_rest.iter().map(|&p| Vec3::from_array(p)).collect(),
+        }
+    }
+
+    fn shape(&self) -> Shape {
+        Shape::new(&self.joint_parents, self.marker_names.len(), self.skin.slots, self.normalisation.window)
+    }
+}
+
+/// Sizes derived from the rig, the marker set and the window.
+#[derive(Clone, Debug)]
+struct Shape {
+    hierarchy: Hierarchy,
+    parents: Vec<Option<usize>>,
+    joints: usize,
+    markers: usize,
+    slots: usize,
+    window: usize,
+    /// Motion channels per frame: `4 J + 3`.
+    channels: usize,
+}
+
+impl Shape {
+    fn new(parents: &[Option<usize>], markers: usize, slots: usize, window: usize) -> Shape {
+        let joints = parents.len();
+        Shape {
+            hierarchy: Hierarchy::new(parents),
+            parents: parents.to_vec(),
+            joints,
+            markers,
+            slots,
+            window,
+            channels: 4 * joints + 3,
+        }
+    }
+
+    fn input_width(&self) -> usize {
+        self.window * self.markers * 4
+    }
+
+    fn widths(&self, sizes: &NetworkSizes, direct: bool) -> SolverWidths {
+        if direct {
+            SolverWidths {
+                input: self.input_width(),
+                skeleton: 3 * self.joints,
+                config: 3 * self.markers * self.slots,
+                motion: self.channels * self.window,
+            }
+        } else {
+            SolverWidths {
+                input: self.input_width(),
+                skeleton: SkeletonAe::latent(&self.hierarchy, sizes),
+                config: sizes.config_latent,
+                motion: MotionAe::latent(&self.hierarchy, sizes, self.window),
+            }
+        }
+    }
+
+    /// Motion channel of joint `j`'s quaternion component `k` (the root's group holds its
+    /// position after its quaternion).
+    fn quat_channel(&self, j: usize, k: usize) -> usize {
+        if j == 0 { k } else { 7 + 4 * (j - 1) + k }
+    }
+}
+
+/// The four networks, saved together.
+#[derive(Module, Debug)]
+pub struct Networks {
+    /// [E_T, D_T].
+    pub skeleton: SkeletonAe,
+    /// [E_C, D_C].
+    pub config: ConfigAe,
+    /// [E_M, D_M].
+    pub motion: MotionAe,
+    /// The solver.
+    pub solver: SolverNet,
+}
+
+impl Networks {
+    fn new(shape: &Shape, sizes: &NetworkSizes, direct: bool, device: &Device) -> Networks {
+        let skeleton_width = 3 * shape.joints;
+        Networks {
+            skeleton: SkeletonAe::new(&shape.hierarchy, sizes, device),
+            config: ConfigAe::new(3 * shape.markers * shape.slots, skeleton_width, sizes, device),
+            motion: MotionAe::new(&shape.hierarchy, sizes, skeleton_width, device),
+            solver: SolverNet::new(shape.widths(sizes, direct), sizes, device),
+        }
+    }
+}
+
+/// Training windows, row-major per window.
+#[derive(Clone, Debug, Default)]
+pub struct Windows {
+    /// Solver inputs: `window * M * 4` (registered markers, then validity, per frame and
+    /// marker).
+    pub inputs: Vec<f32>,
+    /// Motion: `window * (4 J + 3)`, time-major.
+    pub motion: Vec<f32>,
+    /// Skeleton offsets: `3 J`.
+    pub skeleton: Vec<f32>,
+    /// Configuration: `3 M slots`.
+    pub config: Vec<f32>,
+    /// Clean markers in the window frame: `window * M * 3`.
+    pub clean: Vec<f32>,
+    /// Joint positions in the window frame: `window * J * 3`.
+    pub joints: Vec<f32>,
+    /// Number of windows.
+    pub count: usize,
+}
+
+impl Windows {
+    fn append(&mut self, other: Windows) {
+        self.inputs.extend(other.inputs);
+        self.motion.extend(other.motion);
+        self.skeleton.extend(other.skeleton);
+        self.config.extend(other.config);
+        self.clean.extend(other.clean);
+        self.joints.extend(other.joints);
+        self.count += other.count;
+    }
+}
+
+/// The skinning layout of a take's marker set (joints and weights are the set's, the same
+/// for every suit).
+pub fn skin_layout(take: &TakeRecord) -> SkinLayout {
+    let slots = take
+        .marker_joints
+        .iter()
+        .map(|j| j.iter().filter(|&&x| x != NO_JOINT).count())
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let (mut joints, mut weights) = (Vec::new(), Vec::new());
+    for (j, w) in take.marker_joints.iter().zip(&take.marker_weights) {
+        for k in 0..slots {
+            let used = j[k] != NO_JOINT;
+            joints.push(if used { j[k] as usize } else { 0 });
+            weights.push(if used { w[k] } else { 0.0 });
+        }
+    }
+    SkinLayout { slots, joints, weights }
+}
+
+/// A quaternion made sign-continuous with `previous` (or with w >= 0 when there is none).
+fn continuous(q: Quat, previous: Option<Quat>) -> Quat {
+    let flip = match previous {
+        Some(p) => p.dot(q) < 0.0,
+        None => q.w < 0.0,
+    };
+    if flip { -q } else { q }
+}
+
+/// The windows of one take, both passes.
+fn take_windows(
+    set: &TakeSet,
+    take: &TakeRecord,
+    shape: &Shape,
+    normalisation: &Normalisation,
+    inputs: RegistrationInputs,
+) -> Result<Windows, ModelError> {
+    let (m, j, t) = (shape.markers, shape.joints, shape.window);
+    let layout = skin_layout(take);
+    let mut out = Windows::default();
+    for (start, spans) in passes(&take.raw, &take.valid, m, normalisation, inputs)? {
+        for (frames, transform, local, valid) in spans {
+            out.inputs.extend(window_input(&local, &valid));
+            let mut previous_root = None;
+            for f in frames.clone() {
+                let f = start + f;
+                let rotations = &take.rotations[f * j..(f + 1) * j];
+                let root = continuous(transform.apply_rotation(rotations[0]), previous_root);
+                previous_root = Some(root);
+                out.motion.extend(root.to_array());
+                out.motion.extend(transform.apply(take.root_translation[f]).to_array());
+                for q in &rotations[1..] {
+                    out.motion.extend(continuous(*q, None).to_array());
+                }
+                for c in &take.clean[f * m..(f + 1) * m] {
+                    out.clean.extend(transform.apply(*c).to_array());
+                }
+                for (_, p) in global_joints(&set.meta, take, f) {
+                    out.joints.extend(transform.apply(p).to_array());
+                }
+            }
+            out.skeleton.extend(take.skeleton_offsets.iter().flat_map(|o| o.to_array()));
+            for (marker, offsets) in take.marker_offsets.iter().enumerate() {
+                for (k, o) in offsets.iter().enumerate().take(layout.slots) {
+                    let used = take.marker_joints[marker][k] != NO_JOINT;
+                    out.config.extend(if used { o.to_array() } else { [0.0; 3] });
+                }
+            }
+            out.count += 1;
+            debug_assert_eq!(frames.len(), t);
+        }
+    }
+    Ok(out)
+}
+
+/// One registered window: its frames (relative to the pass start), the registration, the
+/// local markers and their validity.
+type RegisteredWindow = (std::ops::Range<usize>, RigidTransform, Vec<Vec3>, Vec<bool>);
+
+/// Both passes over a take (see the module documentation): `(first frame, windows)`.
+fn passes(
+    markers: &[Vec3],
+    valid: &[bool],
+    m: usize,
+    normalisation: &Normalisation,
+    inputs: RegistrationInputs,
+) -> Result<Vec<(usize, Vec<RegisteredWindow>)>, ModelError> {
+    let frames = markers.len() / m;
+    let window = normalisation.window;
+    let starts: Vec<usize> = if frames > window { vec![0, window / 2] } else { vec![0] };
+    starts
+        .into_iter()
+        .filter(|&s| frames - s >= window)
+        .map(|start| {
+            let cells = start * m..;
+            let cleaned = clean_take(&markers[cells.clone()], &valid[cells], m, normalisation);
+            let local = register_take(cleaned, m, normalisation.registration, inputs)
+                .map_err(|e| ModelError::Incompatible(e.to_string()))?;
+            Ok((
+                start,
+                local
+                    .into_iter()
+                    .map(|w| (w.cleaned.span.frames.clone(), w.local.transform, w.local.markers, w.cleaned.cleaned.valid))
+                    .collect(),
+            ))
+        })
+        .collect()
+}
+
+/// The solver's input of one window: per frame and marker the local position and the
+/// validity flag.
+fn window_input(local: &[Vec3], valid: &[bool]) -> Vec<f32> {
+    local.iter().zip(valid).flat_map(|(p, &v)| [p.x, p.y, p.z, if v { 1.0 } else { 0.0 }]).collect()
+}
+
+/// How to train MoCap-Solver.
+#[derive(Clone, Debug)]
+pub struct SolverTraining {
+    /// The normalisation (window length included).
+    pub normalisation: Normalisation,
+    /// Network sizes.
+    pub sizes: NetworkSizes,
+    /// F_MR's run.
+    pub reliability: TrainingConfig,
+    /// The template-skeleton autoencoder's run.
+    pub skeleton: TrainingConfig,
+    /// The marker-configuration autoencoder's run.
+    pub config: TrainingConfig,
+    /// The motion autoencoder's run.
+    pub motion: TrainingConfig,
+    /// The solver's run.
+    pub solver: TrainingConfig,
+    /// Predict skeleton, configuration and motion directly (the "without encoders"
+    /// ablation).
+    pub direct: bool,
+    /// One skeleton and configuration per take when solving.
+    pub aggregate: bool,
+    /// At most this many training takes (spread over the split; 0: all).
+    pub max_takes: usize,
+}
+
+impl Default for SolverTraining {
+    /// The shipped model's recipe (sizes in [`NetworkSizes`]'s defaults).
+    fn default() -> Self {
+        let run = |steps, batch, lr, seconds| {
+            TrainingConfig::new()
+                .with_steps(steps)
+                .with_batch_size(batch)
+                .with_learning_rate(lr)
+                .with_final_learning_rate(lr / 20.0)
+                .with_max_seconds(seconds)
+                .with_log_every(50)
+        };
+        SolverTraining {
+            normalisation: Normalisation::default(),
+            sizes: NetworkSizes::new(),
+            reliability: TrainingConfig::new().with_hidden(256).with_blocks(2).with_steps(4000).with_log_every(100),
+            skeleton: run(3000, 128, 1e-3, 90.0),
+            config: run(3000, 128, 1e-3, 240.0),
+            motion: run(20_000, 64, 1e-3, 900.0),
+            solver: run(100_000, 64, 1e-3, 2400.0),
+            direct: false,
+            aggregate: true,
+            max_takes: 0,
+        }
+    }
+}
+
+impl SolverTraining {
+    /// Scales every stage's time budget by `factor` (e.g. to fit `mocap train --minutes`).
+    pub fn scale_time(&mut self, factor: f64) {
+        for run in [&mut self.skeleton, &mut self.config, &mut self.motion, &mut self.solver] {
+            run.max_seconds *= factor;
+        }
+    }
+
+    /// The sum of the stages' time budgets, seconds.
+    pub fn budget_seconds(&self) -> f64 {
+        self.skeleton.max_seconds + self.config.max_seconds + self.motion.max_seconds + self.solver.max_seconds
+    }
+}
+
+/// A stage of [`train_mocap_solver`], for progress display.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum SolverStage {
+    /// Outlier handling for F_MR.
+    Cleaning,
+    /// Training F_MR.
+    Reliability,
+    /// Normalising the training windows.
+    Windows,
+    /// [E_T, D_T].
+    SkeletonAe,
+    /// [E_C, D_C].
+    ConfigAe,
+    /// [E_M, D_M].
+    MotionAe,
+    /// The solver.
+    Solver,
+}
+
+impl SolverStage {
+    /// A short name for progress messages and checkpoint files.
+    pub fn name(self) -> &'static str {
+        match self {
+            SolverStage::Cleaning => "cleaning",
+            SolverStage::Reliability => "reliability",
+            SolverStage::Windows => "windows",
+            SolverStage::SkeletonAe => "skeleton",
+            SolverStage::ConfigAe => "config",
+            SolverStage::MotionAe => "motion",
+            SolverStage::Solver => "solver",
+        }
+    }
+}
+
+/// What training measured.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct SolverTrainingReport {
+    /// Training takes.
+    pub takes: usize,
+    /// Training windows.
+    pub windows: usize,
+    /// Seconds spent cleaning and normalising.
+    pub preparation_seconds: f32,
+    /// F_MR's run.
+    pub reliability: Option<TrainReport>,
+    /// Each network's run (stage name, report, held-out error where measured).
+    pub stages: Vec<StageReport>,
+}
+
+/// One network's training run.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StageReport {
+    /// [`SolverStage::name`].
+    pub stage: String,
+    /// The run.
+    pub run: TrainReport,
+    /// Resumed from a checkpoint (steps before the interruption are not in `run`).
+    pub resumed: bool,
+}
+
+/// A trained MoCap-Solver.
+#[derive(Debug)]
+pub struct MocapSolverModel {
+    /// Names, layout, sizes, standardisations.
+    pub card: SolverCard,
+    /// The networks.
+    pub nets: Networks,
+    /// F_MR.
+    pub reliability: ReliabilityNet,
+    device: Device,
+}
+
+/// Bytes at an address aligned for any tensor element (burnpack reads in place).
+#[repr(C, align(64))]
+struct Aligned<B: ?Sized>(B);
+
+static NETWORK_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/mocap_solver/networks.bpk"));
+static RELIABILITY_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/mocap_solver/reliability.bpk"));
+
+fn half_precision() -> HalfPrecisionAdapter {
+    HalfPrecisionAdapter::new().with_module("SkeletonLinear").with_module("SkeletonConv")
+}
+
+fn save_networks(nets: &Networks, path: &Path) -> Result<(), ModelError> {
+    let mut store = BurnpackStore::from_file(path).overwrite(true).with_to_adapter(half_precision());
+    nets.save_into(&mut store).map_err(|e| ModelError::Weights { path: path.to_owned(), message: e.to_string() })
+}
+
+fn load_networks(card: &SolverCard, mut store: BurnpackStore, path: &Path, device: &Device) -> Result<Networks, ModelError> {
+    let mut nets = Networks::new(&card.shape(), &card.sizes, card.direct, device);
+    store = store.with_from_adapter(half_precision());
+    nets.load_from(&mut store).map_err(|e| ModelError::Weights { path: path.to_owned(), message: e.to_string() })?;
+    Ok(nets)
+}
+
+fn parse_card(json: &str, path: &Path) -> Result<SolverCard, ModelError> {
+    let card: SolverCard =
+        serde_json::from_str(json).map_err(|e| ModelError::Json { path: path.to_owned(), message: e.to_string() })?;
+    if card.kind != KIND {
+        return Err(ModelError::Incompatible(format!("{}: a {:?} model, not {KIND:?}", path.display(), card.kind)));
+    }
+    Ok(card)
+}
+
+impl MocapSolverModel {
+    /// Saves the model folder (created if needed).
+    ///
+    /// # Errors
+    /// If a file cannot be written.
+    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_owned(), source })?;
+        let card = dir.join("model.json");
+        let json = serde_json::to_string_pretty(&self.card).expect("a model card serialises");
+        std::fs::write(&card, json).map_err(|source| ModelError::Io { path: card, source })?;
+        save_networks(&self.nets, &dir.join("networks.bpk"))?;
+        self.reliability.0.save(&dir.join("reliability"))
+    }
+
+    /// Loads a model folder written by [`MocapSolverModel::save`].
+    ///
+    /// # Errors
+    /// If a file is missing or malformed.
+    pub fn load(dir: &Path) -> Result<MocapSolverModel, ModelError> {
+        let path = dir.join("model.json");
+        let json = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
+        let card = parse_card(&json, &path)?;
+        let device = Device::flex();
+        let bpk = dir.join("networks.bpk");
+        let nets = load_networks(&card, BurnpackStore::from_file(&bpk), &bpk, &device)?;
+        let reliability = ReliabilityNet(Network::load(&dir.join("reliability"))?);
+        Ok(MocapSolverModel { card, nets, reliability, device })
+    }
+
+    /// The model shipped inside the binary.
+    ///
+    /// # Errors
+    /// Never for a correctly built crate.
+    pub fn embedded() -> Result<MocapSolverModel, ModelError> {
+        let card = parse_card(include_str!("../assets/mocap_solver/model.json"), Path::new("embedded/model.json"))?;
+        let device = Device::flex();
+        let nets = load_networks(
+            &card,
+            BurnpackStore::from_static(&NETWORK_WEIGHTS.0),
+            Path::new("embedded/networks.bpk"),
+            &device,
+        )?;
+        let reliability = ReliabilityNet(Network::from_static(
+            include_str!("../assets/mocap_solver/reliability.json"),
+            &RELIABILITY_WEIGHTS.0,
+            "embedded/reliability",
+        )?);
+        Ok(MocapSolverModel { card, nets, reliability, device })
+    }
+}
+
+/// Tensors of a standardiser, for `x * std + mean` on a device.
+struct Scale {
+    mean: Tensor<1>,
+    std: Tensor<1>,
+}
+
+impl Scale {
+    fn new(s: &Standardiser, device: &Device) -> Scale {
+        Scale { mean: Tensor::from_floats(s.mean.as_slice(), device), std: Tensor::from_floats(s.std.as_slice(), device) }
+    }
+
+    /// `[rows, width]` standardised to real values.
+    fn invert(&self, x: Tensor<2>) -> Tensor<2> {
+        x * self.std.clone().unsqueeze_dim(0) + self.mean.clone().unsqueeze_dim(0)
+    }
+}
+
+/// What the decoders give for a batch of windows.
+struct Decoded {
+    /// `[b, 3 J]` standardised offsets.
+    skeleton_std: Tensor<2>,
+    /// `[b, J, 3]` offsets, metres.
+    offsets: Tensor<3>,
+    /// `[b, 3 M slots]` standardised configuration.
+    config_std: Tensor<2>,
+    /// `[b, M, slots, 3]` configuration, metres.
+    config: Tensor<4>,
+    /// `[b, window, channels]` standardised motion.
+    motion_std: Tensor<3>,
+    /// `[b window, J, 4]` local rotations.
+    local: Tensor<3>,
+    /// `[b window, 3]` root positions.
+    root: Tensor<2>,
+}
+
+/// Decoding shared by training and solving.
+struct Decoder<'a> {
+    shape: &'a Shape,
+    direct: bool,
+    skeleton: Scale,
+    config: Scale,
+    motion: Scale,
+    quat_index: Tensor<1, Int>,
+    root_index: Tensor<1, Int>,
+}
+
+impl<'a> Decoder<'a> {
+    fn new(shape: &'a Shape, direct: bool, s: &Standardisers, device: &Device) -> Decoder<'a> {
+        let q: Vec<i64> =
+            (0..shape.joints).flat_map(|j| (0..4).map(move |k| (j, k))).map(|(j, k)| shape.quat_channel(j, k) as i64).collect();
+        Decoder {
+            shape,
+            direct,
+            skeleton: Scale::new(&s.skeleton, device),
+            config: Scale::new(&s.config, device),
+            motion: Scale::new(&s.motion, device),
+            quat_index: Tensor::from_data(TensorData::new(q, [4 * shape.joints]), device),
+            root_index: Tensor::from_data(TensorData::new(vec![4i64, 5, 6], [3]), device),
+        }
+    }
+
+    /// Skeleton and configuration from their codes (or direct outputs).
+    fn static_parts(&self, nets: &Networks, skeleton: Tensor<2>, config: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        if self.direct {
+            return (skeleton, config);
+        }
+        let skeleton_std = nets.skeleton.decode(skeleton);
+        let config_std = nets.config.decode(config, skeleton_std.clone());
+        (skeleton_std, config_std)
+    }
+
+    fn decode(&self, nets: &Networks, skeleton_std: Tensor<2>, config_std: Tensor<2>, motion: Tensor<2>) -> Decoded {
+        let s = self.shape;
+        let [b, _] = skeleton_std.dims();
+        let motion_std = if self.direct {
+            motion.reshape([b, s.window, s.channels])
+        } else {
+            nets.motion.decode(motion, skeleton_std.clone(), s.window).swap_dims(1, 2)
+        };
+        let offsets = self.skeleton.invert(skeleton_std.clone()).reshape([b, s.joints, 3]);
+        let config = self.config.invert(config_std.clone()).reshape([b, s.markers, s.slots, 3]);
+        let real = self.motion.invert(motion_std.clone().reshape([b * s.window, s.channels]));
+        let local = real.clone().select(1, self.quat_index.clone()).reshape([b * s.window, s.joints, 4]);
+        let root = real.select(1, self.root_index.clone());
+        Decoded { skeleton_std, offsets, config_std, config, motion_std, local, root }
+    }
+
+    /// Global joint rotations `[b window, J, 3, 3]` and positions `[b window, J, 3]`.
+    fn kinematics(&self, d: &Decoded) -> (Tensor<4>, Tensor<3>) {
+        let s = self.shape;
+        let [b, _, _] = d.offsets.dims();
+        let offsets = d.offsets.clone().unsqueeze_dim::<4>(1).repeat_dim(1, s.window).reshape([b * s.window, s.joints, 3]);
+        forward_kinematics(d.local.clone(), d.root.clone(), offsets, &s.parents)
+    }
+}
+
+/// Weighted smooth L1 (Huber with transition `beta`) averaged over everything, `weights`
+/// broadcast over the last dimension's groups.
+///
+/// # Shapes
+/// `a`, `b`: `[rows, width]`; `weights`: `[width]`.
+fn weighted_smooth_l1(a: Tensor<2>, b: Tensor<2>, weights: &Tensor<1>, beta: f32) -> Tensor<1> {
+    let d = (a - b).abs();
+    let quadratic = d.clone().lower_elem(beta);
+    let l = d.clone().powf_scalar(2.0) * (0.5 / beta);
+    let lin = d - 0.5 * beta;
+    (l.mask_where(quadratic.bool_not(), lin) * weights.clone().unsqueeze_dim(0)).mean()
+}
+
+/// Per-value weights (mean 1) from per-item body parts, each item `repeat` values wide.
+fn part_weights(parts: &[u8], repeat: usize, device: &Device) -> Tensor<1> {
+    let w: Vec<f32> = parts.iter().map(|&p| PART_WEIGHTS.get(p as usize).copied().unwrap_or(1.0)).collect();
+    let mean = w.iter().sum::<f32>() / w.len().max(1) as f32;
+    let v: Vec<f32> = w.iter().flat_map(|&x| std::iter::repeat_n(x / mean, repeat)).collect();
+    Tensor::from_floats(v.as_slice(), device)
+}
+
+/// Centimetres per metre: position terms of every loss are taken in centimetres, so that
+/// the paper's ratios between position and (standardised) rotation terms act on comparable
+/// magnitudes (the paper does not say its units).
+const CM: f32 = 100.0;
+const BETA: f32 = 0.1;
+/// The solver's L2 penalty (gamma of equation 3-4).
+const SOLVER_WEIGHT_DECAY: f32 = 1e-5;
+
+fn rows(values: &[f32], width: usize, indices: &[usize], device: &Device) -> Tensor<2> {
+    let mut out = Vec::with_capacity(indices.len() * width);
+    for &i in indices {
+        out.extend_from_slice(&values[i * width..(i + 1) * width]);
+    }
+    Tensor::from_data(TensorData::new(out, [indices.len(), width]), device)
+}
+
+/// A generic training loop (Adam, exponential learning-rate decay by steps or time) over
+/// examples `0..count`; `step_loss` gives the loss of a minibatch. Saves the module to
+/// `checkpoint` every `checkpoint_seconds`, and resumes from it (with the step count in
+/// its `.json`) when present.
+#[allow(clippy::too_many_arguments)]
+fn fit<M: Module>(
+    mut model: M,
+    count: usize,
+    config: &TrainingConfig,
+    checkpoint: Option<&Path>,
+    stage: SolverStage,
+    progress: &mut dyn FnMut(SolverStage, Option<Progress>),
+    weight_decay: Option<f32>,
+    step_loss: &dyn Fn(&M, &[usize], &mut SplitMix) -> Tensor<1>,
+) -> Result<(M, TrainReport, bool), ModelError> {
+    let mut optimizer = AdamConfig::new().with_weight_decay(weight_decay.map(WeightDecayConfig::new)).init();
+    let mut rng = SplitMix(config.seed ^ 0xC0DE ^ stage.name().len() as u64);
+    let mut report = TrainReport { parameters: model.num_params(), ..Default::default() };
+    let mut first = 1;
+    let mut resumed = false;
+    let mut elapsed_before = 0.0;
+    if let Some(path) = checkpoint
+        && let Ok(json) = std::fs::read_to_string(path.with_extension("json"))
+        && let Ok(state) = serde_json::from_str::<serde_json::Value>(&json)
+    {
+        let mut store = BurnpackStore::from_file(path.with_extension("bpk"));
+        if model.load_from(&mut store).is_ok() {
+            first = state["step"].as_u64().unwrap_or(0) as usize + 1;
+            elapsed_before = state["seconds"].as_f64().unwrap_or(0.0);
+            resumed = true;
+        }
+    }
+    let start = Instant::now();
+    let mut last_save = Instant::now();
+    let (mut acc, mut acc_n) = (0.0f32, 0usize);
+    let mut steps_done = first - 1;
+    for step in first..=config.steps {
+        let seconds = elapsed_before + start.elapsed().as_secs_f64();
+        let budget = if config.max_seconds > 0.0 { seconds / config.max_seconds } else { 0.0 };
+        let done = ((step - 1) as f64 / config.steps as f64).max(budget);
+        if done >= 1.0 {
+            break;
+        }
+        let lr = config.learning_rate * (config.final_learning_rate / config.learning_rate).powf(done);
+        let batch: Vec<usize> = (0..config.batch_size.min(count)).map(|_| (rng.next() % count as u64) as usize).collect();
+        let loss = step_loss(&model, &batch, &mut rng);
+        acc += values(loss.clone().detach())[0];
+        acc_n += 1;
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        model = optimizer.step(lr, model, grads);
+        steps_done = step;
+        if step % config.log_every.max(1) == 0 {
+            report.losses.push((step, acc / acc_n as f32));
+            progress(stage, Some(Progress { step, done, loss: acc / acc_n as f32 }));
+            (acc, acc_n) = (0.0, 0);
+        }
+        if let Some(path) = checkpoint
+            && last_save.elapsed().as_secs() >= 120
+        {
+            save_checkpoint(&model, path, step, elapsed_before + start.elapsed().as_secs_f64())?;
+            last_save = Instant::now();
+        }
+    }
+    report.seconds = (elapsed_before + start.elapsed().as_secs_f64()) as f32;
+    report.steps = steps_done;
+    report.step_ms = 1000.0 * start.elapsed().as_secs_f32() / (steps_done + 1 - first).max(1) as f32;
+    if let Some(path) = checkpoint {
+        // A finished stage: a step past the end, so a resume skips it.
+        save_checkpoint(&model, path, usize::MAX / 2, f64::from(report.seconds))?;
+    }
+    Ok((model, report, resumed))
+}
+
+fn save_checkpoint<M: Module>(model: &M, path: &Path, step: usize, seconds: f64) -> Result<(), ModelError> {
+    let bpk = path.with_extension("bpk");
+    let mut store = BurnpackStore::from_file(&bpk).overwrite(true);
+    model.save_into(&mut store).map_err(|e| ModelError::Weights { path: bpk, message: e.to_string() })?;
+    let json = serde_json::json!({ "step": step, "seconds": seconds }).to_string();
+    let json_path = path.with_extension("json");
+    std::fs::write(&json_path, json).map_err(|source| ModelError::Io { path: json_path, source })
+}
+
+/// Trains F_MR, the three encoders and the solver on the training takes of `set`.
+/// With `checkpoints`, each stage is saved there as it goes (every two minutes and when it
+/// ends) and a later call with the same folder resumes where the last one stopped.
+///
+/// # Errors
+/// If there are no training takes or a checkpoint cannot be written.
+pub fn train_mocap_solver(
+    set: &TakeSet,
+    recipe: &SolverTraining,
+    checkpoints: Option<&Path>,
+    progress: &mut dyn FnMut(SolverStage, Option<Progress>),
+) -> Result<(MocapSolverModel, SolverTrainingReport), ModelError> {
+    let mut takes = set.split(Split::Train);
+    if takes.is_empty() {
+        return Err(ModelError::Incompatible("the data holds no training takes".into()));
+    }
+    if recipe.max_takes > 0 && recipe.max_takes < takes.len() {
+        let step = takes.len() as f64 / recipe.max_takes as f64;
+        takes = (0..recipe.max_takes).map(|k| takes[(k as f64 * step) as usize]).collect();
+    }
+    if let Some(dir) = checkpoints {
+        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_owned(), source })?;
+    }
+    let checkpoint = |stage: SolverStage| checkpoints.map(|d| d.join(stage.name()));
+    let normalisation = recipe.normalisation;
+    let start = Instant::now();
+    let mut report = SolverTrainingReport { takes: takes.len(), ..Default::default() };
+
+    // F_MR, as the baseline trains it.
+    let reliability_path = checkpoint(SolverStage::Reliability);
+    let reliability = match reliability_path.as_ref().filter(|p| p.with_extension("json").exists()) {
+        Some(p) => ReliabilityNet(Network::load(p)?),
+        None => {
+            progress(SolverStage::Cleaning, None);
+            let cleaned = clean_takes(set, &takes, &normalisation);
+            progress(SolverStage::Reliability, None);
+            let examples = reliability_examples(set, &takes, &cleaned, 2);
+            let trained = train(&examples, Loss::BinaryCrossEntropy, &recipe.reliability, &mut |p| {
+                progress(SolverStage::Reliability, Some(p))
+            });
+            report.reliability = Some(trained.report.clone());
+            let net = ReliabilityNet(Network::new(trained, recipe.reliability.hidden, recipe.reliability.blocks));
+            if let Some(p) = &reliability_path {
+                net.0.save(p)?;
+            }
+            net
+        }
+    };
+
+    progress(SolverStage::Windows, None);
+    let layout = set.reference_layout();
+    let shape = Shape::new(&set.meta.joint_parents, set.marker_count(), skin_layout(takes[0]).slots, normalisation.window);
+    if set.meta.joint_parents.first() != Some(&None) {
+        return Err(ModelError::Incompatible("the rig's first joint must be its root".into()));
+    }
+    let inputs = RegistrationInputs { layout: &layout, reliability: Some(&reliability as &dyn ReliabilityModel) };
+    let per_take: Vec<Windows> = takes
+        .par_iter()
+        .map(|take| take_windows(set, take, &shape, &normalisation, inputs))
+        .collect::<Result<_, _>>()?;
+    let mut windows = Windows::default();
+    per_take.into_iter().for_each(|w| windows.append(w));
+    report.windows = windows.count;
+    report.preparation_seconds = start.elapsed().as_secs_f32();
+    if windows.count == 0 {
+        return Err(ModelError::Incompatible(format!("no training take has {} frames", normalisation.window)));
+    }
+    let standardisers = Standardisers {
+        input: Standardiser::fit(&windows.inputs, shape.input_width()),
+        skeleton: Standardiser::fit(&windows.skeleton, 3 * shape.joints),
+        config: Standardiser::fit(&windows.config, 3 * shape.markers * shape.slots),
+        motion: Standardiser::fit(&windows.motion, shape.channels),
+    };
+    let device = Device::flex().autodiff();
+    device.seed(recipe.solver.seed);
+    let mut nets = Networks::new(&shape, &recipe.sizes, recipe.direct, &device);
+    let trained = train_networks(&mut nets, &windows, &shape, &standardisers, set, recipe, &checkpoint, progress)?;
+    report.stages = trained;
+
+    let card = SolverCard {
+        kind: KIND.into(),
+        marker_names: set.meta.marker_names.clone(),
+        marker_body_parts: set.meta.marker_body_parts.clone(),
+        joint_names: set.meta.joint_names.clone(),
+        joint_parents: set.meta.joint_parents.clone(),
+        joint_body_parts: set.meta.joint_body_parts.clone(),
+        reference_markers: layout.markers.clone(),
+        reference_rest: layout.rest.iter().map(|p| p.to_array()).collect(),
+        normalisation,
+        frame_rate: takes[0].frame_rate,
+        skin: skin_layout(takes[0]),
+        sizes: recipe.sizes.clone(),
+        direct: recipe.direct,
+        aggregate: recipe.aggregate,
+        standardisers,
+        training: serde_json::json!({
+            "takes": report.takes,
+            "windows": report.windows,
+            "preparation_seconds": report.preparation_seconds,
+            "stages": &report.stages,
+            "reliability": &report.reliability,
+        }),
+    };
+    let nets = nets.valid();
+    Ok((MocapSolverModel { card, nets, reliability, device: Device::flex() }, report))
+}
+
+/// The four training stages in order: encoders (skipped for `direct`), then the solver
+/// through the frozen decoders.
+#[allow(clippy::too_many_arguments)]
+fn train_networks(
+    nets: &mut Networks,
+    w: &Windows,
+    shape: &Shape,
+    s: &Standardisers,
+    set: &TakeSet,
+    recipe: &SolverTraining,
+    checkpoint: &dyn Fn(SolverStage) -> Option<PathBuf>,
+    progress: &mut dyn FnMut(SolverStage, Option<Progress>),
+) -> Result<Vec<StageReport>, ModelError> {
+    let device = Device::flex().autodiff();
+    let (j, m, t, ch) = (shape.joints, shape.markers, shape.window, shape.channels);
+    let skel_w = 3 * j;
+    let conf_w = 3 * m * shape.slots;
+    let joint_weights = part_weights(&set.meta.joint_body_parts, 3, &device);
+    let marker_weights = part_weights(&set.meta.marker_body_parts, 3, &device);
+    let config_weights = part_weights(&set.meta.marker_body_parts, 3 * shape.slots, &device);
+    // Motion channels weighted by their joint's part.
+    let motion_parts: Vec<u8> = (0..j)
+        .flat_map(|joint| std::iter::repeat_n(set.meta.joint_body_parts[joint], if joint == 0 { 7 } else { 4 }))
+        .collect();
+    let motion_weights = part_weights(&motion_parts, 1, &device);
+    let standardised = |values: &[f32], st: &Standardiser| {
+        let mut v = values.to_vec();
+        st.apply(&mut v);
+        v
+    };
+    let skel_std = standardised(&w.skeleton, &s.skeleton);
+    let conf_std = standardised(&w.config, &s.config);
+    let motion_std = standardised(&w.motion, &s.motion);
+    let input_std = standardised(&w.inputs, &s.input);
+    let decoder = Decoder::new(shape, recipe.direct, s, &device);
+    let skin = skin_layout_of(set, shape);
+    let mut reports = Vec::new();
+
+    // Real offsets of a batch with the augmentation of the skeleton and configuration
+    // stages: the whole body scaled by U(0.92, 1.08) and each bone by U(0.97, 1.03), marker
+    // offsets moved by U(-5, 5) mm (the training set holds few distinct bodies and suits).
+    let augment = |batch: &[usize], rng: &mut SplitMix| -> (Vec<f32>, Vec<f32>) {
+        let mut skel = Vec::with_capacity(batch.len() * skel_w);
+        let mut conf = Vec::with_capacity(batch.len() * conf_w);
+        let mut u = |lo: f32, hi: f32| lo + (hi - lo) * ((rng.next() >> 40) as f32 / (1u64 << 24) as f32);
+        for &i in batch {
+            let body = u(0.92, 1.08);
+            for b in 0..j {
+                let f = body * u(0.97, 1.03);
+                skel.extend(w.skeleton[i * skel_w + 3 * b..i * skel_w + 3 * b + 3].iter().map(|v| v * f));
+            }
+            conf.extend(w.config[i * conf_w..(i + 1) * conf_w].iter().map(|&v| if v == 0.0 { 0.0 } else { v + u(-0.005, 0.005) }));
+        }
+        (skel, conf)
+    };
+    let to_std = |mut v: Vec<f32>, st: &Standardiser, width: usize| {
+        st.apply(&mut v);
+        let n = v.len() / width;
+        Tensor::<2>::from_data(TensorData::new(v, [n, width]), &device)
+    };
+
+    if !recipe.direct {
+        // (3-1) the template skeleton: offsets and rest joint positions.
+        let (model, run, resumed) = fit(
+            nets.skeleton.clone(),
+            w.count,
+            &recipe.skeleton,
+            checkpoint(SolverStage::SkeletonAe).as_deref(),
+            SolverStage::SkeletonAe,
+            progress,
+            None,
+            &|ae: &SkeletonAe, batch, rng| {
+                let (skel, _) = augment(batch, rng);
+                let x = to_std(skel, &s.skeleton, skel_w);
+                let y = ae.decode(ae.encode(x.clone()));
+                let n = batch.len();
+                let real = |v: Tensor<2>| decoder.skeleton.invert(v).reshape([n, j, 3]);
+                let (ry, rx) = (real(y), real(x));
+                let rest = |o: Tensor<3>| rest_positions(o, &shape.parents).reshape([n, skel_w]) * CM;
+                weighted_smooth_l1(ry.clone().reshape([n, skel_w]) * CM, rx.clone().reshape([n, skel_w]) * CM, &joint_weights, BETA)
+                    + weighted_smooth_l1(rest(ry), rest(rx), &joint_weights, BETA)
+            },
+        )?;
+        nets.skeleton = model;
+        reports.push(StageReport { stage: "skeleton".into(), run, resumed });
+
+        // (3-3) the marker configuration: beta3 : beta4 = 1 : 2 on offsets and rest markers.
+        let skeleton_ae = nets.skeleton.clone();
+        let (model, run, resumed) = fit(
+            nets.config.clone(),
+            w.count,
+            &recipe.config,
+            checkpoint(SolverStage::ConfigAe).as_deref(),
+            SolverStage::ConfigAe,
+            progress,
+            None,
+            &|ae: &ConfigAe, batch, rng| {
+                let (skel, conf) = augment(batch, rng);
+                let n = batch.len();
+                let skel_x = to_std(skel, &s.skeleton, skel_w);
+                let conf_x = to_std(conf, &s.config, conf_w);
+                let skel_rec = skeleton_ae.decode(skeleton_ae.encode(skel_x.clone())).detach();
+                let y = ae.decode(ae.encode(conf_x.clone(), skel_rec.clone()), skel_rec);
+                let real = |v: Tensor<2>| decoder.config.invert(v).reshape([n, m, shape.slots, 3]);
+                let (ry, rx) = (real(y), real(conf_x));
+                let rest = rest_positions(decoder.skeleton.invert(skel_x).reshape([n, j, 3]), &shape.parents);
+                let markers = |c: Tensor<4>| skin.skin_rest(rest.clone(), c).reshape([n, 3 * m]) * CM;
+                weighted_smooth_l1(ry.clone().reshape([n, conf_w]) * CM, rx.clone().reshape([n, conf_w]) * CM, &config_weights, BETA)
+                    + weighted_smooth_l1(markers(ry), markers(rx), &marker_weights, BETA) * 2.0
+            },
+        )?;
+        nets.config = model;
+        reports.push(StageReport { stage: "config".into(), run, resumed });
+
+        // (3-2) the motion: beta1 : beta2 = 1 : 100 on standardised motion and FK joint
+        // positions in metres (1 : 1 in centimetres); fed with the true skeleton.
+        let (model, run, resumed) = fit(
+            nets.motion.clone(),
+            w.count,
+            &recipe.motion,
+            checkpoint(SolverStage::MotionAe).as_deref(),
+            SolverStage::MotionAe,
+            progress,
+            None,
+            &|ae: &MotionAe, batch, rng| {
+                let n = batch.len();
+                let mut x = rows(&motion_std, t * ch, batch, &device).reshape([n, t, ch]);
+                // Time reversal with probability 0.5, as the released code augments.
+                if rng.next() % 2 == 0 {
+                    x = x.flip([1]);
+                }
+                let skel = rows(&skel_std, skel_w, batch, &device);
+                let y = ae.decode(ae.encode(x.clone().swap_dims(1, 2)), skel.clone(), t).swap_dims(1, 2);
+                let d_y = decoder_motion(&decoder, y.clone(), skel.clone(), n);
+                let d_x = decoder_motion(&decoder, x.clone(), skel, n);
+                let (_, py) = decoder.kinematics(&d_y);
+                let (_, px) = decoder.kinematics(&d_x);
+                weighted_smooth_l1(y.reshape([n * t, ch]), x.reshape([n * t, ch]), &motion_weights, BETA)
+                    + weighted_smooth_l1(py.reshape([n * t, skel_w]) * CM, px.reshape([n * t, skel_w]) * CM, &joint_weights, BETA)
+            },
+        )?;
+        nets.motion = model;
+        reports.push(StageReport { stage: "motion".into(), run, resumed });
+    }
+
+    // (3-4) the solver through the frozen decoders: alpha 1 : 3 : 4 : 8 on markers,
+    // configuration, skeleton and motion, plus the joint positions (as the released code),
+    // weighted like the markers; gamma ||Psi|| as Adam's L2 weight decay. The decoders are
+    // frozen: gradients pass through them, but only the solver's parameters are stepped.
+    let (skeleton_ae, config_ae, motion_ae) = (nets.skeleton.clone(), nets.config.clone(), nets.motion.clone());
+    let (model, run, resumed) = fit(
+        nets.solver.clone(),
+        w.count,
+        &recipe.solver,
+        checkpoint(SolverStage::Solver).as_deref(),
+        SolverStage::Solver,
+        progress,
+        Some(SOLVER_WEIGHT_DECAY),
+        &|solver: &SolverNet, batch, _| {
+            let n = batch.len();
+            let x = rows(&input_std, shape.input_width(), batch, &device);
+            let (zs, zc, zm) = solver.forward(x);
+            let decoders = Networks {
+                skeleton: skeleton_ae.clone(),
+                config: config_ae.clone(),
+                motion: motion_ae.clone(),
+                solver: solver.clone(),
+            };
+            let (skel, conf) = decoder.static_parts(&decoders, zs, zc);
+            let d = decoder.decode(&decoders, skel, conf, zm);
+            let (rot, pos) = decoder.kinematics(&d);
+            let config = d.config.clone().unsqueeze_dim::<5>(1).repeat_dim(1, t).reshape([n * t, m, shape.slots, 3]);
+            let markers = skin.skin(rot, pos.clone(), config).reshape([n * t, 3 * m]) * CM;
+            let clean = rows(&w.clean, t * m * 3, batch, &device).reshape([n * t, 3 * m]) * CM;
+            let joints = rows(&w.joints, t * j * 3, batch, &device).reshape([n * t, 3 * j]) * CM;
+            let motion = rows(&motion_std, t * ch, batch, &device).reshape([n * t, ch]);
+            let skel_t = rows(&skel_std, skel_w, batch, &device);
+            let conf_t = rows(&conf_std, conf_w, batch, &device);
+            let real_skel = |v: Tensor<2>| decoder.skeleton.invert(v) * CM;
+            let real_conf = |v: Tensor<2>| decoder.config.invert(v) * CM;
+            weighted_smooth_l1(markers, clean, &marker_weights, BETA)
+                + weighted_smooth_l1(pos.reshape([n * t, 3 * j]) * CM, joints, &joint_weights, BETA)
+                + weighted_smooth_l1(real_conf(d.config_std), real_conf(conf_t), &config_weights, BETA) * 3.0
+                + weighted_smooth_l1(real_skel(d.skeleton_std), real_skel(skel_t), &joint_weights, BETA) * 4.0
+                + weighted_smooth_l1(d.motion_std.reshape([n * t, ch]), motion, &motion_weights, BETA) * 8.0
+        },
+    )?;
+    nets.solver = model;
+    reports.push(StageReport { stage: "solver".into(), run, resumed });
+    Ok(reports)
+}
+
+/// A decoded view of a standardised motion window with a standardised skeleton.
+fn decoder_motion(decoder: &Decoder, motion_std: Tensor<3>, skeleton_std: Tensor<2>, n: usize) -> Decoded {
+    let s = decoder.shape;
+    let real = decoder.motion.invert(motion_std.clone().reshape([n * s.window, s.channels]));
+    Decoded {
+        offsets: decoder.skeleton.invert(skeleton_std.clone()).reshape([n, s.joints, 3]),
+        skeleton_std,
+        config_std: Tensor::zeros([n, 1], &motion_std.device()),
+        config: Tensor::zeros([n, 1, 1, 1], &motion_std.device()),
+        local: real.clone().select(1, decoder.quat_index.clone()).reshape([n * s.window, s.joints, 4]),
+        root: real.select(1, decoder.root_index.clone()),
+        motion_std,
+    }
+}
+
+fn skin_layout_of(set: &TakeSet, shape: &Shape) -> SkinLayout {
+    set.takes.first().map(skin_layout).unwrap_or(SkinLayout { slots: shape.slots, joints: vec![], weights: vec![] })
+}
+
+/// A take solved frame by frame, global, at the model's rate.
+#[derive(Clone, Debug)]
+pub struct SolvedFrames {
+    /// Joints per frame.
+    pub joints: usize,
+    /// Local rotations (the root's global), frame-major.
+    pub local_rotations: Vec<Quat>,
+    /// Root positions.
+    pub root: Vec<Vec3>,
+    /// The take's skeleton offsets (constant; the mean over windows without aggregation).
+    pub offsets: Vec<Vec3>,
+    /// The marker configuration.
+    pub configuration: Vec<Vec<Influence>>,
+    /// Global joint rotations, frame-major.
+    pub global_rotations: Vec<Quat>,
+    /// Global joint positions, frame-major (without aggregation, each window's own
+    /// skeleton, blended).
+    pub positions: Vec<Vec3>,
+    /// The clean markers, frame-major.
+    pub markers: Vec<Vec3>,
+}
+
+impl MocapSolverModel {
+    /// Solves markers gathered in the model's order at the model's rate (frame-major,
+    /// invalid where unseen) into a skeleton, its motion and the marker configuration.
+    ///
+    /// # Errors
+    /// If the shapes do not fit the model.
+    pub fn solve_markers(&self, markers: &[Vec3], valid: &[bool]) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
+        let solved = self.solve_frames(markers, valid)?;
+        let joints = self
+            .card
+            .joint_names
+            .iter()
+            .zip(&self.card.joint_parents)
+            .zip(&solved.offsets)
+            .map(|((name, &parent), &offset)| Joint { name: name.clone(), parent, offset, end_site: None })
+            .collect();
+        let skeleton = Skeleton { joints };
+        let frames = solved.root.len();
+        let mut motion = Motion::rest(&skeleton, f64::from(self.card.frame_rate), frames);
+        motion.rotations = solved.local_rotations;
+        for (f, &r) in solved.root.iter().enumerate() {
+            motion.translations[f * solved.joints] = r;
+        }
+        Ok((skeleton, motion, solved.configuration))
+    }
+
+    /// Solves markers into blended per-frame transforms (see the module documentation).
+    ///
+    /// # Errors
+    /// If the shapes do not fit the model.
+    pub fn solve_frames(&self, markers: &[Vec3], valid: &[bool]) -> Result<SolvedFrames, ModelError> {
+        let card = &self.card;
+        let shape = card.shape();
+        let (m, j, t) = (shape.markers, shape.joints, shape.window);
+        if markers.len() != valid.len() || !markers.len().is_multiple_of(m) || markers.is_empty() {
+            return Err(ModelError::Incompatible(format!(
+                "the model solves {m} markers; got {} positions and {} flags",
+                markers.len(),
+                valid.len()
+            )));
+        }
+        let frames = markers.len() / m;
+        // A take shorter than a window is padded with its last frame.
+        let (markers, valid) = if frames < t {
+            let mut mk = markers.to_vec();
+            let mut vd = valid.to_vec();
+            for _ in frames..t {
+                mk.extend_from_within((frames - 1) * m..frames * m);
+                vd.extend_from_within((frames - 1) * m..frames * m);
+            }
+            (std::borrow::Cow::Owned(mk), std::borrow::Cow::Owned(vd))
+        } else {
+            (std::borrow::Cow::Borrowed(markers), std::borrow::Cow::Borrowed(valid))
+        };
+        let padded = frames.max(t);
+        let layout = card.layout();
+        let inputs = RegistrationInputs { layout: &layout, reliability: Some(&self.reliability as &dyn ReliabilityModel) };
+        let mut spans: Vec<(usize, RigidTransform)> = Vec::new();
+        let mut features = Vec::new();
+        for (start, windows) in passes(&markers, &valid, m, &card.normalisation, inputs)? {
+            for (range, transform, local, v) in windows {
+                spans.push((start + range.start, transform));
+                features.extend(window_input(&local, &v));
+            }
+        }
+        card.standardisers.input.apply(&mut features);
+        let device = &self.device;
+        let decoder = Decoder::new(&shape, card.direct, &card.standardisers, device);
+        let n = spans.len();
+        let width = shape.input_width();
+        // Codes of every window, in batches.
+        let (mut zs, mut zc, mut zm) = (Vec::new(), Vec::new(), Vec::new());
+        for chunk in features.chunks(128 * width) {
+            let rows = chunk.len() / width;
+            let x = Tensor::<2>::from_data(TensorData::new(chunk.to_vec(), [rows, width]), device);
+            let (a, b, c) = self.nets.solver.forward(x);
+            zs.push(a);
+            zc.push(b);
+            zm.push(c);
+        }
+        let (zs, zc, zm) = (Tensor::cat(zs, 0), Tensor::cat(zc, 0), Tensor::cat(zm, 0));
+        let (zs, zc) = if card.aggregate { (median_rows(zs, n), median_rows(zc, n)) } else { (zs, zc) };
+        let (skel_std, conf_std) = decoder.static_parts(&self.nets, zs, zc);
+        let (skel_std, conf_std) = if card.aggregate {
+            (skel_std.repeat_dim(0, n), conf_std.repeat_dim(0, n))
+        } else {
+            (skel_std, conf_std)
+        };
+        let d = decoder.decode(&self.nets, skel_std, conf_std, zm);
+        let (_, positions) = decoder.kinematics(&d);
+        let local = values(d.local.clone());
+        let root = values(d.root.clone());
+        let local_positions = values(positions);
+        let offsets_all = values(d.offsets.clone());
+        let config_all = values(d.config.clone());
+
+        // Blend windows in global coordinates.
+        let weight = |k: usize| (k.min(t - 1 - k) + 1) as f32;
+        let mut rot_acc = vec![glam::Vec4::ZERO; padded * j];
+        let mut first_rot: Vec<Option<Quat>> = vec![None; padded * j];
+        let mut root_acc = vec![Vec3::ZERO; padded];
+        let mut pos_acc = vec![Vec3::ZERO; padded * j];
+        let mut w_acc = vec![0.0f32; padded];
+        for (wi, (start, transform)) in spans.iter().enumerate() {
+            let inverse = transform.inverse();
+            for k in 0..t {
+                let f = start + k;
+                let w = weight(k);
+                let row = wi * t + k;
+                for joint in 0..j {
+                    let q4 = &local[(row * j + joint) * 4..(row * j + joint) * 4 + 4];
+                    let mut q = Quat::from_xyzw(q4[0], q4[1], q4[2], q4[3]).normalize();
+                    if joint == 0 {
+                        q = inverse.apply_rotation(q);
+                    }
+                    let cell = f * j + joint;
+                    let reference = *first_rot[cell].get_or_insert(q);
+                    let q = if reference.dot(q) < 0.0 { -q } else { q };
+                    rot_acc[cell] += glam::Vec4::from(q) * w;
+                    let p = &local_positions[(row * j + joint) * 3..(row * j + joint) * 3 + 3];
+                    pos_acc[cell] += inverse.apply(Vec3::new(p[0], p[1], p[2])) * w;
+                }
+                root_acc[f] += inverse.apply(Vec3::new(root[row * 3], root[row * 3 + 1], root[row * 3 + 2])) * w;
+                w_acc[f] += w;
+            }
+        }
+        let local_rotations: Vec<Quat> =
+            rot_acc.iter().take(frames * j).map(|v| Quat::from_vec4(*v).normalize()).collect();
+        let root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
+        let mut positions: Vec<Vec3> =
+            (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect();
+
+        // The take's skeleton and configuration: the aggregated one, or the mean over windows.
+        let mean_rows = |v: &[f32], width: usize| -> Vec<f32> {
+            (0..width).map(|k| v.iter().skip(k).step_by(width).sum::<f32>() / n as f32).collect()
+        };
+        let off = mean_rows(&offsets_all, 3 * j);
+        let mut offsets: Vec<Vec3> = off.chunks(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        offsets[0] = Vec3::ZERO;
+        let conf = mean_rows(&config_all, 3 * m * shape.slots);
+        let configuration: Vec<Vec<Influence>> = (0..m)
+            .map(|marker| {
+                (0..shape.slots)
+                    .filter(|&k| card.skin.weights[marker * shape.slots + k] > 0.0)
+                    .map(|k| {
+                        let c = &conf[(marker * shape.slots + k) * 3..(marker * shape.slots + k) * 3 + 3];
+                        Influence {
+                            joint: card.skin.joints[marker * shape.slots + k],
+                            weight: card.skin.weights[marker * shape.slots + k],
+                            offset: Vec3::new(c[0], c[1], c[2]),
+                        }
+                    })
+                    .collect()
+            })
+            .collect();
+        // With one skeleton per take, positions follow from it exactly.
+        let mut global_rotations = Vec::with_capacity(frames * j);
+        let mut markers_out = Vec::with_capacity(frames * m);
+        for f in 0..frames {
+            let world = fk(&card.joint_parents, &local_rotations[f * j..(f + 1) * j], root[f], &offsets);
+            if card.aggregate {
+                for (k, (_, p)) in world.iter().enumerate() {
+                    positions[f * j + k] = *p;
+                }
+            }
+            global_rotations.extend(world.iter().map(|(r, _)| *r));
+            markers_out.extend(configuration.iter().map(|c| skin(c, &world)));
+        }
+        Ok(SolvedFrames {
+            joints: j,
+            local_rotations,
+            root,
+            offsets,
+            configuration,
+            global_rotations,
+            positions,
+            markers: markers_out,
+        })
+    }
+}
+
+/// Forward kinematics of one frame.
+fn fk(parents: &[Option<usize>], local: &[Quat], root: Vec3, offsets: &[Vec3]) -> Vec<(Quat, Vec3)> {
+    let mut out: Vec<(Quat, Vec3)> = Vec::with_capacity(parents.len());
+    for (k, parent) in parents.iter().enumerate() {
+        out.push(match *parent {
+            None => (local[k], root),
+            Some(p) => (out[p].0 * local[k], out[p].1 + out[p].0 * offsets[k]),
+        });
+    }
+    out
+}
+
+/// The per-column median of the first `n` rows, as one row.
+fn median_rows(x: Tensor<2>, n: usize) -> Tensor<2> {
+    let [_, width] = x.dims();
+    let device = x.device();
+    let v = values(x);
+    let median: Vec<f32> = (0..width)
+        .map(|k| {
+            let mut col: Vec<f32> = (0..n).map(|r| v[r * width + k]).collect();
+            col.sort_by(f32::total_cmp);
+            col[col.len() / 2]
+        })
+        .collect();
+    Tensor::from_data(TensorData::new(median, [1, width]), &device)
+}
