@@ -19,9 +19,13 @@ fn the_bundled_capture_solves_close_to_its_ground_truth() {
     let tmp = tempfile::tempdir().unwrap();
     let raw = sample("synthetic_cmu41_martial_raw.c3d");
     let truth = read_skeletal(&sample("synthetic_cmu41_martial_truth.bvh.gz"), &ReadOptions::default()).unwrap();
-    for (name, limit_mm) in [("solved.bvh", 75.0), ("solved.glb", 75.0)] {
+    // MoCap-Solver (the default) from the raw markers alone; the baseline with the mean
+    // marker configuration.
+    for (name, solver, limit_mm) in
+        [("solved.bvh", "mocap-solver", MOCAP_SOLVER_LIMIT_MM), ("solved.glb", "mocap-solver", MOCAP_SOLVER_LIMIT_MM), ("holden.bvh", "holden", 75.0)]
+    {
         let out = tmp.path().join(name);
-        let run = mocap(&["solve", raw.to_str().unwrap(), out.to_str().unwrap()]);
+        let run = mocap(&["solve", raw.to_str().unwrap(), out.to_str().unwrap(), "--solver", solver]);
         assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
         let solved = read_skeletal(&out, &ReadOptions::default()).unwrap();
         assert_eq!(solved.motion.frame_count(), truth.motion.frame_count());
@@ -41,6 +45,51 @@ fn the_bundled_capture_solves_close_to_its_ground_truth() {
         eprintln!("{name}: JPE {jpe:.1} mm against the ground truth over {} frames", truth.motion.frame_count());
         assert!(jpe < limit_mm, "{name}: JPE {jpe:.1} mm");
     }
+}
+
+/// The shipped MoCap-Solver's bound on the bundled sample (measured: see the README).
+const MOCAP_SOLVER_LIMIT_MM: f64 = 30.0;
+
+#[test]
+fn truth_markers_and_report_come_with_the_solve() {
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = sample("synthetic_cmu41_martial_raw.c3d");
+    let truth = sample("synthetic_cmu41_martial_truth.bvh.gz");
+    let (out, clean, report) = (tmp.path().join("s.fbx"), tmp.path().join("clean.c3d"), tmp.path().join("r.json"));
+    let run = mocap(&[
+        "solve",
+        raw.to_str().unwrap(),
+        out.to_str().unwrap(),
+        "--truth",
+        truth.to_str().unwrap(),
+        "--markers-out",
+        clean.to_str().unwrap(),
+        "--report",
+        report.to_str().unwrap(),
+    ]);
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let jpe: f64 = stdout.split_whitespace().nth(1).and_then(|v| v.parse().ok()).expect("JPE <value> mm");
+    assert!(stdout.starts_with("JPE ") && jpe < MOCAP_SOLVER_LIMIT_MM, "{stdout}");
+
+    // The clean markers: the input's labels and frames, every model marker present in every
+    // frame (gaps filled).
+    let input = mocap_formats::read_markers(&raw, &ReadOptions::default()).unwrap().take;
+    let cleaned = mocap_formats::read_markers(&clean, &ReadOptions::default()).unwrap().take;
+    assert_eq!(cleaned.labels, input.labels);
+    assert_eq!(cleaned.frames, input.frames);
+    assert!(input.valid.iter().any(|v| !v), "the sample has gaps");
+    let lfhd = cleaned.marker_index("LFHD").unwrap();
+    assert!((0..cleaned.frames).all(|f| cleaned.valid[f * cleaned.labels.len() + lfhd]));
+
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(v["solver"], "mocap-solver");
+    assert_eq!(v["markers"].as_array().unwrap().len(), 41);
+    let femur = v["bone_lengths_m"]["left_knee"].as_f64().unwrap();
+    assert!((0.3..0.6).contains(&femur), "left thigh {femur} m");
+    let confidence = v["markers"][0]["mean_confidence"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&confidence));
+    assert_eq!(v["confidence"]["per_frame"].as_array().unwrap().len(), input.frames);
 }
 
 #[test]

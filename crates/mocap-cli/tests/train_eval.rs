@@ -60,7 +60,20 @@ fn train_then_eval_beside_the_shipped_baseline() {
 
     let model = tmp.path().join("tiny");
     let model_s = model.to_str().unwrap();
-    let tiny = ["--steps", "40", "--reliability-steps", "20", "--hidden", "32", "--blocks", "1", "--stride", "4"];
+    let tiny = [
+        "--solver",
+        "holden",
+        "--steps",
+        "40",
+        "--reliability-steps",
+        "20",
+        "--hidden",
+        "32",
+        "--blocks",
+        "1",
+        "--stride",
+        "4",
+    ];
     let train: Vec<&str> = ["train", "--data", data_s, "--out", model_s].into_iter().chain(tiny).collect();
     ok(&mocap(&train));
     for file in ["model.json", "holden.bpk", "holden.json", "reliability.bpk", "reliability.json"] {
@@ -90,10 +103,13 @@ fn train_then_eval_beside_the_shipped_baseline() {
     let rows = v["rows"].as_array().unwrap();
     let names: Vec<(&str, &str)> =
         rows.iter().map(|r| (r["solver"].as_str().unwrap(), r["protocol"].as_str().unwrap())).collect();
-    assert_eq!(
-        names,
-        [("tiny", "ours"), ("tiny", "paper"), ("holden (shipped)", "ours"), ("holden (shipped)", "paper")]
-    );
+    let expected: Vec<(&str, &str)> = ["tiny, true config", "tiny, mean config", "holden (shipped), true config"]
+        .into_iter()
+        .chain(["holden (shipped), mean config"])
+        .flat_map(|n| [(n, "ours"), (n, "paper")])
+        .collect();
+    assert_eq!(names, expected);
+    assert!(rows.iter().all(|r| r["inputs"].as_str().unwrap().contains("configuration")), "{json}");
     for r in rows {
         let m = &r["metrics"];
         assert!(m["frames"].as_u64().unwrap() > 0);
@@ -103,9 +119,9 @@ fn train_then_eval_beside_the_shipped_baseline() {
         }
     }
     // The shipped model was trained for an hour, the tiny one for 40 steps.
-    assert!(rows[2]["metrics"]["jpe_mm"].as_f64() < rows[0]["metrics"]["jpe_mm"].as_f64(), "{json}");
+    assert!(rows[4]["metrics"]["jpe_mm"].as_f64() < rows[0]["metrics"]["jpe_mm"].as_f64(), "{json}");
     let markdown = std::fs::read_to_string(&report).unwrap();
-    assert!(markdown.contains("| tiny | ours |") && markdown.contains("JPE mm"), "{markdown}");
+    assert!(markdown.contains("| tiny, true config | raw markers") && markdown.contains("JPE mm"), "{markdown}");
     assert_eq!(&std::fs::read(&plot).unwrap()[..8], b"\x89PNG\r\n\x1a\n");
 
     // A sweep gives one row per value and a curve plot.
@@ -123,8 +139,24 @@ fn train_then_eval_beside_the_shipped_baseline() {
         "--plot",
         curves.to_str().unwrap(),
     ]));
-    assert_eq!(table.lines().filter(|l| l.starts_with("| tiny | sweep |")).count(), 4, "{table}");
+    assert_eq!(table.lines().filter(|l| l.starts_with("| tiny, true config | sweep |")).count(), 4, "{table}");
     assert!(curves.is_file());
+
+    // MoCap-Solver (the default) trains in a few seconds of budget, checkpointed, and its
+    // model evaluates on raw markers alone.
+    let ms = tmp.path().join("tinyms");
+    let ms_s = ms.to_str().unwrap();
+    ok(&mocap(&["train", "--data", data_s, "--out", ms_s, "--minutes", "0.1", "--reliability-steps", "20"]));
+    for file in ["model.json", "networks.bpk", "reliability.bpk", "reliability.json"] {
+        assert!(ms.join(file).is_file(), "{file} missing");
+    }
+    assert!(tmp.path().join("tinyms.checkpoints/solver.bpk").is_file());
+    let json = ok(&mocap(&["eval", "--data", data_s, "--model", ms_s, "--protocol", "ours", "--json"]));
+    let v: Value = serde_json::from_str(&json).unwrap();
+    let row = &v["rows"][0];
+    assert_eq!(row["solver"], "tinyms");
+    assert_eq!(row["inputs"], "raw markers only");
+    assert!(row["metrics"]["jpe_mm"].as_f64().unwrap().is_finite());
 }
 
 #[test]

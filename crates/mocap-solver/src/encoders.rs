@@ -48,7 +48,7 @@ pub struct NetworkSizes {
     #[config(default = 64)]
     pub config_latent: usize,
     /// Hidden units of the solver.
-    #[config(default = 1024)]
+    #[config(default = 512)]
     pub solver_hidden: usize,
     /// Residual blocks of the solver's trunk.
     #[config(default = 2)]

@@ -30,12 +30,12 @@ blended where they overlap with triangular weights (rotations by normalised weig
 */
 
 use crate::capture::skin;
-use crate::data::{TakeSet, clean_takes, global_joints, reliability_examples};
+use crate::data::{TakeSet, global_joints, reliability_examples};
 use crate::encoders::{ConfigAe, Hierarchy, MotionAe, NetworkSizes, SkeletonAe, SolverNet, SolverWidths};
 use crate::inference::{ModelError, Network, ReliabilityNet};
 use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
 use crate::model::{Standardiser, values};
-use crate::normalise::{Normalisation, RegistrationInputs, clean_take, register_take};
+use crate::normalise::{CleanedSpan, Normalisation, RegistrationInputs, clean_take, register_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
 use burn::optim::decay::WeightDecayConfig;
@@ -262,10 +262,11 @@ fn continuous(q: Quat, previous: Option<Quat>) -> Quat {
     if flip { -q } else { q }
 }
 
-/// The windows of one take, both passes.
+/// The windows of one take, both passes, from its cleaned passes.
 fn take_windows(
     set: &TakeSet,
     take: &TakeRecord,
+    cleaned: Vec<(usize, Vec<CleanedSpan>)>,
     shape: &Shape,
     normalisation: &Normalisation,
     inputs: RegistrationInputs,
@@ -273,7 +274,7 @@ fn take_windows(
     let (m, j, t) = (shape.markers, shape.joints, shape.window);
     let layout = skin_layout(take);
     let mut out = Windows::default();
-    for (start, spans) in passes(&take.raw, &take.valid, m, normalisation, inputs)? {
+    for (start, spans) in register_passes(cleaned, m, normalisation, inputs)? {
         for (frames, transform, local, valid) in spans {
             out.inputs.extend(window_input(&local, &valid));
             let mut previous_root = None;
@@ -312,14 +313,9 @@ fn take_windows(
 /// local markers and their validity.
 type RegisteredWindow = (std::ops::Range<usize>, RigidTransform, Vec<Vec3>, Vec<bool>);
 
-/// Both passes over a take (see the module documentation): `(first frame, windows)`.
-fn passes(
-    markers: &[Vec3],
-    valid: &[bool],
-    m: usize,
-    normalisation: &Normalisation,
-    inputs: RegistrationInputs,
-) -> Result<Vec<(usize, Vec<RegisteredWindow>)>, ModelError> {
+/// Outlier handling of both passes over a take (see the module documentation):
+/// `(first frame, windows)`.
+fn clean_passes(markers: &[Vec3], valid: &[bool], m: usize, normalisation: &Normalisation) -> Vec<(usize, Vec<CleanedSpan>)> {
     let frames = markers.len() / m;
     let window = normalisation.window;
     let starts: Vec<usize> = if frames > window { vec![0, window / 2] } else { vec![0] };
@@ -328,8 +324,22 @@ fn passes(
         .filter(|&s| frames - s >= window)
         .map(|start| {
             let cells = start * m..;
-            let cleaned = clean_take(&markers[cells.clone()], &valid[cells], m, normalisation);
-            let local = register_take(cleaned, m, normalisation.registration, inputs)
+            (start, clean_take(&markers[cells.clone()], &valid[cells], m, normalisation))
+        })
+        .collect()
+}
+
+/// Registration of cleaned passes.
+fn register_passes(
+    cleaned: Vec<(usize, Vec<CleanedSpan>)>,
+    m: usize,
+    normalisation: &Normalisation,
+    inputs: RegistrationInputs,
+) -> Result<Vec<(usize, Vec<RegisteredWindow>)>, ModelError> {
+    cleaned
+        .into_iter()
+        .map(|(start, spans)| {
+            let local = register_take(spans, m, normalisation.registration, inputs)
                 .map_err(|e| ModelError::Incompatible(e.to_string()))?;
             Ok((
                 start,
@@ -659,10 +669,18 @@ impl<'a> Decoder<'a> {
 
     /// Global joint rotations `[b window, J, 3, 3]` and positions `[b window, J, 3]`.
     fn kinematics(&self, d: &Decoded) -> (Tensor<4>, Tensor<3>) {
+        self.kinematics_every(d, 1)
+    }
+
+    /// The same on every `stride`-th frame of each window: `[b window / stride, ...]`.
+    fn kinematics_every(&self, d: &Decoded, stride: usize) -> (Tensor<4>, Tensor<3>) {
         let s = self.shape;
         let [b, _, _] = d.offsets.dims();
-        let offsets = d.offsets.clone().unsqueeze_dim::<4>(1).repeat_dim(1, s.window).reshape([b * s.window, s.joints, 3]);
-        forward_kinematics(d.local.clone(), d.root.clone(), offsets, &s.parents)
+        let t = s.window / stride;
+        let offsets = d.offsets.clone().unsqueeze_dim::<4>(1).repeat_dim(1, t).reshape([b * t, s.joints, 3]);
+        let local = every_frame(d.local.clone(), s.window, stride);
+        let root = every_frame(d.root.clone().unsqueeze_dim::<3>(2), s.window, stride).squeeze_dim::<2>(2);
+        forward_kinematics(local, root, offsets, &s.parents)
     }
 }
 
@@ -766,6 +784,9 @@ fn fit<M: Module>(
             last_save = Instant::now();
         }
     }
+    if acc_n > 0 {
+        report.losses.push((steps_done, acc / acc_n as f32));
+    }
     report.seconds = (elapsed_before + start.elapsed().as_secs_f64()) as f32;
     report.steps = steps_done;
     report.step_ms = 1000.0 * start.elapsed().as_secs_f32() / (steps_done + 1 - first).max(1) as f32;
@@ -813,15 +834,21 @@ pub fn train_mocap_solver(
     let start = Instant::now();
     let mut report = SolverTrainingReport { takes: takes.len(), ..Default::default() };
 
-    // F_MR, as the baseline trains it.
+    // Outlier handling of both passes of every take, once: F_MR learns from the first
+    // pass (as the baseline's F_MR learns from its windows), then both are registered.
+    progress(SolverStage::Cleaning, None);
+    let m = set.marker_count();
+    let cleaned: Vec<Vec<(usize, Vec<CleanedSpan>)>> =
+        takes.par_iter().map(|take| clean_passes(&take.raw, &take.valid, m, &normalisation)).collect();
     let reliability_path = checkpoint(SolverStage::Reliability);
     let reliability = match reliability_path.as_ref().filter(|p| p.with_extension("json").exists()) {
         Some(p) => ReliabilityNet(Network::load(p)?),
         None => {
-            progress(SolverStage::Cleaning, None);
-            let cleaned = clean_takes(set, &takes, &normalisation);
             progress(SolverStage::Reliability, None);
-            let examples = reliability_examples(set, &takes, &cleaned, 2);
+            let first: Vec<Vec<CleanedSpan>> =
+                cleaned.iter().map(|passes| passes.first().map(|p| p.1.clone()).unwrap_or_default()).collect();
+            let examples = reliability_examples(set, &takes, &first, 2);
+            drop(first);
             let trained = train(&examples, Loss::BinaryCrossEntropy, &recipe.reliability, &mut |p| {
                 progress(SolverStage::Reliability, Some(p))
             });
@@ -843,7 +870,8 @@ pub fn train_mocap_solver(
     let inputs = RegistrationInputs { layout: &layout, reliability: Some(&reliability as &dyn ReliabilityModel) };
     let per_take: Vec<Windows> = takes
         .par_iter()
-        .map(|take| take_windows(set, take, &shape, &normalisation, inputs))
+        .zip(cleaned)
+        .map(|(take, passes)| take_windows(set, take, passes, &shape, &normalisation, inputs))
         .collect::<Result<_, _>>()?;
     let mut windows = Windows::default();
     per_take.into_iter().for_each(|w| windows.append(w));
@@ -1027,10 +1055,11 @@ fn train_networks(
                 let y = ae.decode(ae.encode(x.clone().swap_dims(1, 2)), skel.clone(), t).swap_dims(1, 2);
                 let d_y = decoder_motion(&decoder, y.clone(), skel.clone(), n);
                 let d_x = decoder_motion(&decoder, x.clone(), skel, n);
-                let (_, py) = decoder.kinematics(&d_y);
-                let (_, px) = decoder.kinematics(&d_x);
+                let (_, py) = decoder.kinematics_every(&d_y, KINEMATIC_STRIDE);
+                let (_, px) = decoder.kinematics_every(&d_x, KINEMATIC_STRIDE);
+                let k = n * t / KINEMATIC_STRIDE;
                 weighted_smooth_l1(y.reshape([n * t, ch]), x.reshape([n * t, ch]), &motion_weights, BETA)
-                    + weighted_smooth_l1(py.reshape([n * t, skel_w]) * CM, px.reshape([n * t, skel_w]) * CM, &joint_weights, BETA)
+                    + weighted_smooth_l1(py.reshape([k, skel_w]) * CM, px.detach().reshape([k, skel_w]) * CM, &joint_weights, BETA)
             },
         )?;
         nets.motion = model;
@@ -1062,18 +1091,23 @@ fn train_networks(
             };
             let (skel, conf) = decoder.static_parts(&decoders, zs, zc);
             let d = decoder.decode(&decoders, skel, conf, zm);
-            let (rot, pos) = decoder.kinematics(&d);
-            let config = d.config.clone().unsqueeze_dim::<5>(1).repeat_dim(1, t).reshape([n * t, m, shape.slots, 3]);
-            let markers = skin.skin(rot, pos.clone(), config).reshape([n * t, 3 * m]) * CM;
-            let clean = rows(&w.clean, t * m * 3, batch, &device).reshape([n * t, 3 * m]) * CM;
-            let joints = rows(&w.joints, t * j * 3, batch, &device).reshape([n * t, 3 * j]) * CM;
+            let (rot, pos) = decoder.kinematics_every(&d, KINEMATIC_STRIDE);
+            let k = t / KINEMATIC_STRIDE;
+            let config = d.config.clone().unsqueeze_dim::<5>(1).repeat_dim(1, k).reshape([n * k, m, shape.slots, 3]);
+            let markers = skin.skin(rot, pos.clone(), config).reshape([n * k, 3 * m]) * CM;
+            let every = |v: &[f32], width: usize| {
+                every_frame(rows(v, t * width, batch, &device).reshape([n * t, width, 1]), t, KINEMATIC_STRIDE)
+                    .reshape([n * k, width])
+                    * CM
+            };
+            let (clean, joints) = (every(&w.clean, 3 * m), every(&w.joints, 3 * j));
             let motion = rows(&motion_std, t * ch, batch, &device).reshape([n * t, ch]);
             let skel_t = rows(&skel_std, skel_w, batch, &device);
             let conf_t = rows(&conf_std, conf_w, batch, &device);
             let real_skel = |v: Tensor<2>| decoder.skeleton.invert(v) * CM;
             let real_conf = |v: Tensor<2>| decoder.config.invert(v) * CM;
             weighted_smooth_l1(markers, clean, &marker_weights, BETA)
-                + weighted_smooth_l1(pos.reshape([n * t, 3 * j]) * CM, joints, &joint_weights, BETA)
+                + weighted_smooth_l1(pos.reshape([n * k, 3 * j]) * CM, joints, &joint_weights, BETA)
                 + weighted_smooth_l1(real_conf(d.config_std), real_conf(conf_t), &config_weights, BETA) * 3.0
                 + weighted_smooth_l1(real_skel(d.skeleton_std), real_skel(skel_t), &joint_weights, BETA) * 4.0
                 + weighted_smooth_l1(d.motion_std.reshape([n * t, ch]), motion, &motion_weights, BETA) * 8.0
@@ -1083,6 +1117,28 @@ fn train_networks(
     reports.push(StageReport { stage: "solver".into(), run, resumed });
     Ok(reports)
 }
+
+/// Every `stride`-th frame of each window.
+///
+/// # Shapes
+/// `x`: `[b window, a, c]`; returns `[b window / stride, a, c]`.
+fn every_frame(x: Tensor<3>, window: usize, stride: usize) -> Tensor<3> {
+    if stride == 1 {
+        return x;
+    }
+    let [n, a, c] = x.dims();
+    let b = n / window;
+    let device = x.device();
+    let index: Vec<i64> = (0..window).step_by(stride).map(|f| f as i64).collect();
+    let t = index.len();
+    let index = Tensor::<1, Int>::from_data(TensorData::new(index, [t]), &device);
+    x.reshape([b, window, a * c]).select(1, index).reshape([b * t, a, c])
+}
+
+/// Marker and joint losses are taken on every this-many frames of a window: forward
+/// kinematics and skinning are most of a training step's small tensor operations, and
+/// neighbouring frames add little (the motion term covers every frame).
+const KINEMATIC_STRIDE: usize = 4;
 
 /// A decoded view of a standardised motion window with a standardised skeleton.
 fn decoder_motion(decoder: &Decoder, motion_std: Tensor<3>, skeleton_std: Tensor<2>, n: usize) -> Decoded {
@@ -1184,7 +1240,8 @@ impl MocapSolverModel {
         let inputs = RegistrationInputs { layout: &layout, reliability: Some(&self.reliability as &dyn ReliabilityModel) };
         let mut spans: Vec<(usize, RigidTransform)> = Vec::new();
         let mut features = Vec::new();
-        for (start, windows) in passes(&markers, &valid, m, &card.normalisation, inputs)? {
+        let cleaned = clean_passes(&markers, &valid, m, &card.normalisation);
+        for (start, windows) in register_passes(cleaned, m, &card.normalisation, inputs)? {
             for (range, transform, local, v) in windows {
                 spans.push((start + range.start, transform));
                 features.extend(window_input(&local, &v));
@@ -1331,4 +1388,50 @@ fn median_rows(x: Tensor<2>, n: usize) -> Tensor<2> {
         })
         .collect();
     Tensor::from_data(TensorData::new(median, [1, width]), &device)
+}
+
+#[cfg(test)]
+mod profile {
+    use super::*;
+
+    /// Times the pieces of one solver training step (run with `--ignored --nocapture`).
+    #[test]
+    #[ignore]
+    fn profile_step() {
+        let device = Device::flex().autodiff();
+        let parents: Vec<Option<usize>> = mocap_synth::rig::Rig::body24().joints().iter().map(|j| j.parent).collect();
+        let shape = Shape::new(&parents, 41, 2, 64);
+        let sizes = NetworkSizes::new();
+        let nets = Networks::new(&shape, &sizes, false, &device);
+        let widths = shape.widths(&sizes, false);
+        let n = 64;
+        let t = Instant::now();
+        let x = Tensor::<2>::random([n, widths.input], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+        let (zs, zc, zm) = nets.solver.forward(x);
+        let l = zs.clone().mean() + zc.clone().mean() + zm.clone().mean();
+        let _ = l.backward();
+        println!("solver mlp fwd+bwd {:?}", t.elapsed());
+        let t = Instant::now();
+        let (zs, zc, zm) = nets.solver.forward(Tensor::random([n, widths.input], burn::tensor::Distribution::Normal(0.0, 1.0), &device));
+        let skel = nets.skeleton.decode(zs);
+        let motion = nets.motion.decode(zm, skel.clone(), 64);
+        let l = motion.mean() + nets.config.decode(zc, skel).mean();
+        let _ = l.backward();
+        println!("+ decoders fwd+bwd {:?}", t.elapsed());
+        let t = Instant::now();
+        let local = Tensor::<3>::random([n * 64, 24, 4], burn::tensor::Distribution::Normal(0.0, 1.0), &device).require_grad();
+        let root = Tensor::<2>::zeros([n * 64, 3], &device);
+        let off = Tensor::<3>::random([n * 64, 24, 3], burn::tensor::Distribution::Normal(0.0, 0.1), &device);
+        let (rot, pos) = forward_kinematics(local.clone(), root.clone(), off.clone(), &parents);
+        let l = pos.clone().mean() + rot.clone().mean();
+        let _ = l.backward();
+        println!("fk fwd+bwd {:?}", t.elapsed());
+        let (rot, pos) = forward_kinematics(local, root, off, &parents);
+        let t = Instant::now();
+        let skin = SkinLayout { slots: 2, joints: (0..82).map(|k| k % 24).collect(), weights: vec![0.5; 82] };
+        let c = Tensor::<4>::random([n * 64, 41, 2, 3], burn::tensor::Distribution::Normal(0.0, 0.1), &device).require_grad();
+        let m = skin.skin(rot, pos, c);
+        let _ = m.mean().backward();
+        println!("lbs fwd+bwd {:?}", t.elapsed());
+    }
 }

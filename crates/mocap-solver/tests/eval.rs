@@ -7,7 +7,7 @@ mod common;
 use common::takes;
 use mocap_core::{Quat, Vec3};
 use mocap_solver::data::{TakeSet, global_joints, skin_markers};
-use mocap_solver::eval::{EvalSettings, Protocol, Solver, Sweep, corrupt_take, evaluate};
+use mocap_solver::eval::{EvalSettings, Protocol, Solution, Solver, Sweep, corrupt_take, evaluate};
 use mocap_solver::inference::ModelError;
 use mocap_synth::shard::TakeRecord;
 
@@ -18,13 +18,7 @@ struct Oracle {
 }
 
 impl Solver for Oracle {
-    fn solve(
-        &self,
-        set: &TakeSet,
-        take: &TakeRecord,
-        _raw: &[Vec3],
-        _valid: &[bool],
-    ) -> Result<(Vec<Quat>, Vec<Vec3>), ModelError> {
+    fn solve(&self, set: &TakeSet, take: &TakeRecord, _raw: &[Vec3], _valid: &[bool]) -> Result<Solution, ModelError> {
         let (mut r, mut p) = (Vec::new(), Vec::new());
         for f in 0..take.frames() {
             for (q, x) in global_joints(&set.meta, take, f) {
@@ -32,7 +26,11 @@ impl Solver for Oracle {
                 p.push(x + self.offset);
             }
         }
-        Ok((r, p))
+        Ok(Solution { rotations: r, positions: p, markers: None })
+    }
+
+    fn inputs(&self) -> &'static str {
+        "the ground truth"
     }
 }
 
