@@ -190,3 +190,55 @@ pub fn grid(path: &Path, cells: &[GridCell]) -> anyhow::Result<()> {
         Ok(())
     })
 }
+
+/// The solved skeleton (blue bones) over the capture's raw markers (grey dots) at four
+/// frames spread over the take, from the front (X-Z) and the side (Y-Z), each panel centred
+/// on the root.
+pub fn solve_picture(
+    path: &Path,
+    take: &mocap_core::MarkerTake,
+    skeleton: &mocap_core::Skeleton,
+    motion: &mocap_core::Motion,
+    title: &str,
+) -> anyhow::Result<()> {
+    let frames = motion.frame_count().min(take.frames);
+    anyhow::ensure!(frames > 0, "nothing to draw: the solve has no frames");
+    let picks: Vec<usize> = (0..4).map(|k| (k * (frames - 1)) / 3).collect();
+    let n = take.labels.len();
+    draw_png(path, |root| {
+        let (head, body) = root.split_vertically(40);
+        head.titled(title, ("sans-serif", 20)).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let panels = body.split_evenly((2, picks.len()));
+        for (view, axis) in [("front", 0usize), ("side", 1)] {
+            for (k, &f) in picks.iter().enumerate() {
+                let area = &panels[view_row(axis) * picks.len() + k];
+                let world = motion.world_positions(skeleton, f);
+                let centre = world[0];
+                let horizontal = |p: mocap_core::Vec3| f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y });
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("frame {f}, {view}"), ("sans-serif", 16))
+                    .margin(8)
+                    .build_cartesian_2d(-1.1f64..1.1, -0.1f64..2.1)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                let markers = (0..n).filter(|&m| take.valid[f * n + m]).map(|m| take.positions[f * n + m]);
+                chart
+                    .draw_series(
+                        markers.map(|p| Circle::new((horizontal(p), f64::from(p.z)), 3, RGBColor(120, 120, 120).filled())),
+                    )
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                let bones = skeleton.joints.iter().enumerate().filter_map(|(i, j)| j.parent.map(|p| (i, p)));
+                for (i, p) in bones {
+                    let line = [(horizontal(world[p]), f64::from(world[p].z)), (horizontal(world[i]), f64::from(world[i].z))];
+                    chart
+                        .draw_series(LineSeries::new(line, COLOURS[0].stroke_width(3)))
+                        .map_err(|e| anyhow::anyhow!("{e}"))?;
+                }
+            }
+        }
+        Ok(())
+    })
+}
+
+fn view_row(axis: usize) -> usize {
+    axis
+}

@@ -8,6 +8,8 @@ use anyhow::{Context, bail};
 use clap::Args;
 use mocap_formats::{Format, ReadOptions, Scene, WriteOptions};
 use mocap_solver::capture::{Model, SolveOptions, SolvedCapture, SolverKind};
+use mocap_synth::retarget::retarget;
+use mocap_synth::rig::{JointMap, Rig};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -36,10 +38,19 @@ pub struct SolveArgs {
     /// marker offsets, the markers the input lacked and the points it ignored.
     #[arg(long, value_name = "FILE.json")]
     pub report: Option<PathBuf>,
-    /// A ground-truth animation (.bvh, .bvh.gz, .fbx, .glb) of the same take: print the
-    /// solve's mean joint position error (JPE) against it, joints matched by name.
+    /// A ground-truth animation of the same take (.bvh, .bvh.gz, .fbx, .glb, or an .amc with
+    /// --truth-skeleton), frame 0 on the capture's first frame: print the solve's mean joint
+    /// position error (JPE) against it, joints matched by name (an Acclaim skeleton is first
+    /// mapped onto the solver's rig), as is and after one rigid alignment of the whole take.
     #[arg(long, value_name = "FILE")]
     pub truth: Option<PathBuf>,
+    /// The .asf skeleton of an .amc --truth.
+    #[arg(long, value_name = "FILE.asf", requires = "truth")]
+    pub truth_skeleton: Option<PathBuf>,
+    /// Also draw a PNG of the solved skeleton over the raw markers at a few frames (front
+    /// and side views).
+    #[arg(long, value_name = "FILE.png")]
+    pub picture: Option<PathBuf>,
     /// Turn off the temporal smoothing of the Holden baseline.
     #[arg(long)]
     pub no_smoothing: bool,
@@ -56,7 +67,10 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     if !matches!(format, Some(Format::Bvh | Format::Fbx | Format::Glb | Format::Gltf)) {
         bail!("{}: solve writes an animated skeleton: use .bvh, .fbx, .glb or .gltf", args.output.display());
     }
-    for out in [Some(&args.output), args.markers_out.as_ref(), args.report.as_ref()].into_iter().flatten() {
+    for out in [Some(&args.output), args.markers_out.as_ref(), args.report.as_ref(), args.picture.as_ref()]
+        .into_iter()
+        .flatten()
+    {
         if out.exists() && same_file(&args.input, out) {
             bail!("{}: refusing to overwrite the input", out.display());
         }
@@ -118,35 +132,97 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
             args.output.display()
         );
     }
+    if let Some(path) = &args.picture {
+        crate::plot::solve_picture(path, &file.take, &solved.skeleton, &solved.motion, &args.input.display().to_string())?;
+    }
     if let Some(truth) = &args.truth {
-        let (jpe, joints, frames) = truth_error(truth, &solved, &options)?;
-        println!("JPE {jpe:.1} mm against {} ({joints} joints, {frames} frames)", truth.display());
+        let e = truth_error(truth, args.truth_skeleton.as_deref(), &solved, &options)?;
+        println!(
+            "JPE {:.1} mm against {} ({} joints, {} frames); {:.1} mm after one rigid alignment",
+            e.jpe_mm,
+            truth.display(),
+            e.joints,
+            e.frames,
+            e.aligned_mm
+        );
     }
     Ok(())
 }
 
+/// How far a solve is from a ground truth.
+struct TruthError {
+    jpe_mm: f64,
+    aligned_mm: f64,
+    joints: usize,
+    frames: usize,
+}
+
 /// The mean joint position error (mm) of the solve against a ground-truth animation, over
-/// the joints both name and the frames both have.
-fn truth_error(path: &Path, solved: &SolvedCapture, options: &ReadOptions) -> anyhow::Result<(f64, usize, usize)> {
-    let truth = mocap_formats::read_skeletal(path, options).map_err(|e| super::with_path(e, path))?;
+/// the joints both name and the frames both have, as is and after the rigid transform that
+/// best lines the truth up with the solve over the whole take (Horn).
+fn truth_error(
+    path: &Path,
+    skeleton: Option<&Path>,
+    solved: &SolvedCapture,
+    options: &ReadOptions,
+) -> anyhow::Result<TruthError> {
+    let (mut truth_skeleton, mut truth_motion) = match skeleton {
+        Some(asf) => {
+            let f = mocap_formats::read_amc(path, asf, options).map_err(|e| super::with_path(e, path))?;
+            (f.skeleton, f.motion)
+        }
+        None => {
+            let f = mocap_formats::read_skeletal(path, options).map_err(|e| super::with_path(e, path))?;
+            (f.skeleton, f.motion)
+        }
+    };
+    let known = solved.skeleton.joints.iter().filter(|j| truth_skeleton.index(&j.name).is_some()).count();
+    if 2 * known < solved.skeleton.joints.len() {
+        // An Acclaim (ASF) skeleton: mapped onto body24 as the training data are.
+        let (s, m) = retarget(&truth_skeleton, &truth_motion, &JointMap::acclaim(), &Rig::body24())
+            .with_context(|| format!("{}: its joints are not the solver's and do not map onto body24", path.display()))?;
+        (truth_skeleton, truth_motion) = (s, m);
+    }
+    if (truth_motion.frame_rate - solved.motion.frame_rate).abs() > 1e-6 {
+        truth_motion = truth_motion.resampled(solved.motion.frame_rate);
+    }
     let pairs: Vec<(usize, usize)> = solved
         .skeleton
         .joints
         .iter()
         .enumerate()
-        .filter_map(|(i, j)| truth.skeleton.index(&j.name).map(|t| (i, t)))
+        .filter_map(|(i, j)| truth_skeleton.index(&j.name).map(|t| (i, t)))
         .collect();
-    let frames = truth.motion.frame_count().min(solved.motion.frame_count());
+    let frames = truth_motion.frame_count().min(solved.motion.frame_count());
     if pairs.is_empty() || frames == 0 {
         bail!("{}: no joints or frames in common with the solve", path.display());
     }
-    let mut sum = 0.0f64;
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
     for f in 0..frames {
-        let ours = solved.motion.world_positions(&solved.skeleton, f);
-        let theirs = truth.motion.world_positions(&truth.skeleton, f);
-        sum += pairs.iter().map(|&(i, t)| f64::from(ours[i].distance(theirs[t]))).sum::<f64>();
+        let o = solved.motion.world_positions(&solved.skeleton, f);
+        let t = truth_motion.world_positions(&truth_skeleton, f);
+        for &(i, k) in &pairs {
+            ours.push(o[i].as_dvec3());
+            theirs.push(t[k].as_dvec3());
+        }
     }
-    Ok((1000.0 * sum / (frames * pairs.len()) as f64, pairs.len(), frames))
+    let mean = |v: &[glam::DVec3]| v.iter().sum::<glam::DVec3>() / v.len() as f64;
+    let (co, ct) = (mean(&ours), mean(&theirs));
+    let mut cov = [[0.0f64; 3]; 3];
+    for (o, t) in ours.iter().zip(&theirs) {
+        let (a, b) = ((*t - ct).to_array(), (*o - co).to_array());
+        for (r, row) in cov.iter_mut().enumerate() {
+            for (c, v) in row.iter_mut().enumerate() {
+                *v += a[r] * b[c];
+            }
+        }
+    }
+    let rotation = mocap_core::rigid::horn_rotation(&cov);
+    let n = ours.len() as f64;
+    let jpe_mm = 1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(*t)).sum::<f64>() / n;
+    let aligned_mm =
+        1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(rotation * (*t - ct) + co)).sum::<f64>() / n;
+    Ok(TruthError { jpe_mm, aligned_mm, joints: pairs.len(), frames })
 }
 
 /// What `--report` writes.
