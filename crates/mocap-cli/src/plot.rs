@@ -211,7 +211,7 @@ pub fn solve_picture(
         let panels = body.split_evenly((2, picks.len()));
         for (view, axis) in [("front", 0usize), ("side", 1)] {
             for (k, &f) in picks.iter().enumerate() {
-                let area = &panels[view_row(axis) * picks.len() + k];
+                let area = &panels[axis * picks.len() + k];
                 let world = motion.world_positions(skeleton, f);
                 let centre = world[0];
                 let horizontal = |p: mocap_core::Vec3| f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y });
@@ -237,8 +237,4 @@ pub fn solve_picture(
         }
         Ok(())
     })
-}
-
-fn view_row(axis: usize) -> usize {
-    axis
 }

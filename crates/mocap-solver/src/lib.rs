@@ -1,21 +1,24 @@
 /*!
 The MoCap-Solver method (Chen et al. 2021) and what it is measured against: the robust
 normalisation of raw markers (outlier detection and replacement, rigid registration guided
-by the marker-reliability network F_MR), the Holden 2018 per-frame baseline, and the
-evaluation harness with the metrics of the paper and its released code. MoCap-Solver's own
-networks (the three autoencoders and the solver) are to come, behind the same
-[`eval::Solver`] trait.
+by the marker-reliability network F_MR), the three MoCap-Encoders and the solver that
+predicts their codes, the Holden 2018 per-frame baseline, the one call that solves a
+labelled capture with either ([`capture::Model::solve_capture`], used by the CLI, the C ABI
+and the Blender add-on alike), and the evaluation harness with the metrics of the paper and
+its released code.
 
-It depends on `mocap-core`, and on `mocap-synth` for its training shards and the
-evaluation's corruption, never on file formats. Conventions are the core's: metres, Z up,
+It depends on `mocap-core`, and on `mocap-synth` for its training shards, the marker set and
+the evaluation's corruption, never on file formats. Conventions are the core's: metres, Z up,
 seconds. The networks run on burn 0.22's pure-Rust CPU backend (`Device::flex()`).
 
 Normalisation: [`outliers`] (one window), [`registration`] (one window), [`normalise`] (a
-whole take, window by window). The networks follow burn's example layout: [`model`] (the
-residual MLP both share), [`data`] (examples cut from shards), [`training`] (the loop) and
-[`inference`] (running and saving networks). [`baseline`] puts the Holden baseline together
-(train, save, load, solve a take or a labelled capture), [`smoothing`] is its optional
-Savitzky-Golay filter, [`eval`] the harness and [`metrics`] the numbers.
+whole take, window by window). MoCap-Solver: [`skeletal`] (skeleton-aware operators),
+[`kinematics`] (FK and LBS on tensors), [`encoders`] (the networks), [`solver`] (training,
+model folders, solving). The baseline follows burn's example layout: [`model`] (the residual
+MLP it shares with F_MR), [`data`] (examples cut from shards), [`training`] (the loop) and
+[`inference`] (running and saving networks); [`baseline`] puts it together and
+[`smoothing`] is its optional Savitzky-Golay filter. [`capture`] is the front ends' call,
+[`eval`] the harness and [`metrics`] the numbers.
 */
 #![deny(missing_docs)]
 

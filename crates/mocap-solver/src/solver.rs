@@ -710,6 +710,8 @@ fn part_weights(parts: &[u8], repeat: usize, device: &Device) -> Tensor<1> {
 /// magnitudes (the paper does not say its units).
 const CM: f32 = 100.0;
 const BETA: f32 = 0.1;
+/// Standardised solver inputs are clamped to this many deviations when solving.
+const INPUT_BOUND: f32 = 6.0;
 /// The solver's L2 penalty (gamma of equation 3-4).
 const SOLVER_WEIGHT_DECAY: f32 = 1e-5;
 
@@ -953,7 +955,8 @@ fn train_networks(
     let skel_std = standardised(&w.skeleton, &s.skeleton);
     let conf_std = standardised(&w.config, &s.config);
     let motion_std = standardised(&w.motion, &s.motion);
-    let input_std = standardised(&w.inputs, &s.input);
+    let mut input_std = standardised(&w.inputs, &s.input);
+    input_std.iter_mut().for_each(|v| *v = v.clamp(-INPUT_BOUND, INPUT_BOUND));
     let decoder = Decoder::new(shape, recipe.direct, s, &device);
     let skin = skin_layout_of(set, shape);
     let mut reports = Vec::new();
@@ -1248,6 +1251,9 @@ impl MocapSolverModel {
             }
         }
         card.standardisers.input.apply(&mut features);
+        // A feature (a validity flag) nearly constant in training standardises to hundreds
+        // of deviations when it flips at run time: bound what the network can be shown.
+        features.iter_mut().for_each(|v| *v = v.clamp(-INPUT_BOUND, INPUT_BOUND));
         let device = &self.device;
         let decoder = Decoder::new(&shape, card.direct, &card.standardisers, device);
         let n = spans.len();
