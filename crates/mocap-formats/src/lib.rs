@@ -198,7 +198,15 @@ pub fn read(path: &Path, options: &ReadOptions) -> Result<Contents, Error> {
 }
 
 /// Writes a scene, choosing the writer by extension, atomically (see [`write_atomically`]).
+/// What the writer changed to keep the file consistent is not reported: use
+/// [`write_with_warnings`] to show it.
 pub fn write(scene: &Scene, path: &Path, options: &WriteOptions) -> Result<(), Error> {
+    write_with_warnings(scene, path, options).map(drop)
+}
+
+/// [`write`], returning what the writer had to change to keep the file consistent
+/// (a C3D analog rate rounded to whole samples per frame).
+pub fn write_with_warnings(scene: &Scene, path: &Path, options: &WriteOptions) -> Result<Warnings, Error> {
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
     let missing = |what: &str| Error::Unsupported {
         format,
@@ -208,20 +216,21 @@ pub fn write(scene: &Scene, path: &Path, options: &WriteOptions) -> Result<(), E
         Format::C3d | Format::Trc => write_markers(scene.markers.ok_or_else(|| missing("markers"))?, path, options),
         Format::Bvh => {
             let (skeleton, motion) = scene.skeleton.ok_or_else(|| missing("a skeleton"))?;
-            write_skeletal(skeleton, motion, path, options)
+            write_skeletal(skeleton, motion, path, options).map(|()| Warnings::default())
         }
         Format::Gltf | Format::Glb => {
             if scene.skeleton.is_none() && scene.markers.is_none() {
                 return Err(missing("a skeleton or markers"));
             }
             write_atomically(path, |out| gltf::write(scene, format == Format::Glb, out, options))
+                .map(|()| Warnings::default())
         }
         #[cfg(feature = "fbx")]
         Format::Fbx => {
             if scene.skeleton.is_none() && scene.markers.is_none() {
                 return Err(missing("a skeleton or markers"));
             }
-            write_atomically(path, |out| fbx::write(scene, out, options))
+            write_atomically(path, |out| fbx::write(scene, out, options)).map(|()| Warnings::default())
         }
         #[cfg(not(feature = "fbx"))]
         Format::Fbx => Err(Error::Unsupported { format, reason: "built without the `fbx` feature".into() }),
@@ -295,12 +304,13 @@ pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Er
 
 /// Writes a marker take, choosing the writer by extension. The file is written to a
 /// temporary file beside the target and renamed over it only when complete, so a
-/// failed write never leaves a half-written file.
-pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> Result<(), Error> {
+/// failed write never leaves a half-written file. Returns what the writer had to change
+/// to keep the file consistent.
+pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> Result<Warnings, Error> {
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
     write_atomically(path, |out| match format {
         Format::C3d => c3d::write(take, out, options),
-        Format::Trc => trc::write(take, out, options),
+        Format::Trc => trc::write(take, out, options).map(|()| Warnings::default()),
         _ => Err(Error::Unsupported { format, reason: "not a marker format (write scenes with `write`)".into() }),
     })
 }
@@ -342,22 +352,24 @@ impl std::ops::Deref for FileBytes {
 }
 
 /// Runs `write` into a temporary file next to `path`, then renames it to `path`.
-pub fn write_atomically(
+pub fn write_atomically<T>(
     path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<(), Error>,
-) -> Result<(), Error> {
+    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<T, Error>,
+) -> Result<T, Error> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path
         .file_name()
         .ok_or_else(|| Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path")))?;
     let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
+    // Errors name `path`, what the caller asked for, never the hidden temporary file.
     let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
         let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
-        write(&mut out)?;
-        let file = out.into_inner().map_err(|e| Error::io(&tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+        let value = write(&mut out)?;
+        let file = out.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
+        file.sync_all().map_err(|e| Error::io(path, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+        Ok(value)
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);

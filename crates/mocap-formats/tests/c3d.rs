@@ -54,12 +54,22 @@ fn sample01_six_variants_agree() {
     }
 }
 
+/// A take with rotation data (`ROTATION:USED` > 0), which the writer must refuse (issue 11).
+fn refused_for_rotations(take: &MarkerTake, name: &str) -> bool {
+    if take.parameters.get("ROTATION", "USED").and_then(|p| p.count()).is_none_or(|n| n == 0) {
+        return false;
+    }
+    let err = c3d::write(take, &mut Vec::new(), &WriteOptions::default()).expect_err(name).to_string();
+    assert!(err.contains("rotation data"), "{name}: {err}");
+    true
+}
+
 /// Every parameter of `before` is in `after` (the writer may add or rewrite, never drop).
 fn assert_parameters_kept(before: &MarkerTake, after: &MarkerTake, name: &str) {
     for g in &before.parameters.groups {
         for p in &g.parameters {
             if g.name == "ROTATION" {
-                continue; // rotation data is not carried, so its group is dropped on purpose
+                continue; // an empty ROTATION group (no rotations) is dropped on purpose
             }
             if g.name == "TRIAL" && p.name.starts_with("ACTUAL_") {
                 continue; // rewritten only when the frame numbers need 32 bits
@@ -107,6 +117,9 @@ fn corpus_round_trips_through_float_storage() {
     for path in corpus() {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let Ok(first) = c3d::read_bytes(&std::fs::read(&path).unwrap(), &ReadOptions::default()) else { continue };
+        if refused_for_rotations(&first.take, &name) {
+            continue;
+        }
         let mut bytes = Vec::new();
         c3d::write(&first.take, &mut bytes, &WriteOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
         let second =
@@ -138,6 +151,9 @@ fn corpus_round_trips_through_int16_storage() {
     for path in corpus() {
         let name = path.file_name().unwrap().to_string_lossy().to_string();
         let Ok(first) = c3d::read_bytes(&std::fs::read(&path).unwrap(), &ReadOptions::default()) else { continue };
+        if refused_for_rotations(&first.take, &name) {
+            continue;
+        }
         let mut bytes = Vec::new();
         c3d::write(&first.take, &mut bytes, &options).unwrap_or_else(|e| panic!("{name}: {e}"));
         let second = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
@@ -285,4 +301,195 @@ fn not_c3d_is_a_clear_error() {
     assert!(err.contains("at byte 1") && err.contains("not a C3D file"), "{err}");
     let err = c3d::read_bytes(b"", &ReadOptions::default()).unwrap_err().to_string();
     assert!(err.contains("0 bytes"), "{err}");
+}
+
+// Issue 11: header/parameter disagreements and writer defects, on files made here from
+// a synthetic take and patched byte by byte into the shape the real files have.
+
+/// The byte offset of the data of parameter `group:name` in a file this writer made
+/// (Intel, parameters from block 2).
+fn parameter_data_at(bytes: &[u8], group: &str, name: &str) -> usize {
+    let mut pos = 512 + 4;
+    let mut group_id = None;
+    let mut params = Vec::new();
+    while bytes[pos] != 0 {
+        let len = (bytes[pos] as i8).unsigned_abs() as usize;
+        let id = bytes[pos + 1] as i8;
+        let entry_name = std::str::from_utf8(&bytes[pos + 2..pos + 2 + len]).unwrap().to_string();
+        let offset_at = pos + 2 + len;
+        let next = i16::from_le_bytes([bytes[offset_at], bytes[offset_at + 1]]);
+        if id < 0 && entry_name == group {
+            group_id = Some(-id);
+        } else if id > 0 && entry_name == name {
+            let ndims = bytes[offset_at + 3] as usize;
+            params.push((id, offset_at + 4 + ndims));
+        }
+        if next == 0 {
+            break;
+        }
+        pos = offset_at + next as usize;
+    }
+    let gid = group_id.unwrap_or_else(|| panic!("no group {group}"));
+    params.into_iter().find(|(id, _)| *id == gid).unwrap_or_else(|| panic!("no {group}:{name}")).1
+}
+
+fn set_int_parameter(bytes: &mut [u8], group: &str, name: &str, value: i16) {
+    let at = parameter_data_at(bytes, group, name);
+    bytes[at..at + 2].copy_from_slice(&value.to_le_bytes());
+}
+
+fn header_word(bytes: &[u8], word: usize) -> u16 {
+    u16::from_le_bytes([bytes[2 * (word - 1)], bytes[2 * word - 1]])
+}
+
+fn mm_take(markers: usize, frames: usize) -> MarkerTake {
+    let mut take = synthetic(markers, frames);
+    take.source.unit = mocap_core::LengthUnit::Millimetre;
+    take
+}
+
+fn written(take: &MarkerTake) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    c3d::write(take, &mut bytes, &WriteOptions::default()).unwrap();
+    bytes
+}
+
+fn warned(file: &mocap_formats::MarkerFile, text: &str) -> bool {
+    file.warnings.iter().any(|w| w.message.contains(text))
+}
+
+/// Issue 11, defect 1 (c3d.org s27, Kyowa Dengyo): the header says 11 points, POINT:USED
+/// 12; only 11 fit the declared 152 frames in the file, so 11 it is, with a warning.
+#[test]
+fn r11_point_count_chosen_by_what_fits_the_file() {
+    let take = mm_take(11, 152);
+    let mut bytes = written(&take);
+    set_int_parameter(&mut bytes, "POINT", "USED", 12);
+    let file = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+    assert_eq!((file.take.marker_count(), file.take.frame_count()), (11, 152));
+    assert!(warned(&file, "fit the file only with 11"), "{:?}", file.warnings);
+    assert_same_take(&take, &file.take, 1e-9, "r11 points");
+    // When both counts fit (a padded file), POINT:USED still wins, with a warning.
+    let mut bytes = written(&take);
+    bytes.extend(vec![0u8; 152 * 16 + 512]);
+    set_int_parameter(&mut bytes, "POINT", "USED", 12);
+    let file = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+    assert_eq!(file.take.marker_count(), 12);
+    assert!(warned(&file, "using POINT:USED"), "{:?}", file.warnings);
+}
+
+/// The real file, where present.
+#[test]
+fn r11_kyowadengyo_reads_11_points_152_frames() {
+    let Some(dir) = testdata("c3d") else { return };
+    let file = read(&dir.join("c3dorg_s27_kyowadengyo.c3d"));
+    assert_eq!((file.take.marker_count(), file.take.frame_count()), (11, 152));
+    // The motion is smooth: markers move about 20 mm a frame (341 mm when read as 12).
+    let t = &file.take;
+    let jumps: Vec<f32> = (1..t.frame_count())
+        .flat_map(|f| (0..11).map(move |m| (f, m)))
+        .filter(|&(f, m)| t.valid[f * 11 + m] && t.valid[(f - 1) * 11 + m])
+        .map(|(f, m)| (t.positions[f * 11 + m] - t.positions[(f - 1) * 11 + m]).length())
+        .collect();
+    let mean = jumps.iter().sum::<f32>() / jumps.len() as f32;
+    assert!(jumps.len() > 1000 && mean < 0.04, "markers jump {mean} m a frame on average");
+    assert!(file.warnings.iter().any(|w| w.message.contains("only with 11")), "{:?}", file.warnings);
+}
+
+/// Issue 11, defect 2: POINT:DATA_START 1 (the header block) while the header's word 9
+/// fits the file: the header wins, with a warning; when neither fits, a clear error.
+#[test]
+fn r11_data_start_inside_the_parameters_uses_the_header() {
+    let take = mm_take(4, 30);
+    let mut bytes = written(&take);
+    for bad in [1, 2] {
+        set_int_parameter(&mut bytes, "POINT", "DATA_START", bad);
+        let file = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+        assert!(warned(&file, "using the header's block"), "{:?}", file.warnings);
+        assert_same_take(&take, &file.take, 1e-9, "r11 data start");
+    }
+    bytes[16..18].copy_from_slice(&2u16.to_le_bytes());
+    let err = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("POINT:DATA_START") && err.contains("does not fit"), "{err}");
+}
+
+/// Issue 11, defect 3: a parameter section with no groups, or none at all, and a header
+/// that describes the file: read from the header, labels Point1..., mm, with warnings.
+#[test]
+fn r11_header_only_files_are_read_from_the_header() {
+    let take = mm_take(5, 40);
+    let bytes = written(&take);
+    let data_at = (header_word(&bytes, 9) as usize - 1) * 512;
+    let labels: Vec<String> = (1..=5).map(|i| format!("Point{i}")).collect();
+    let check = |file: &mocap_formats::MarkerFile, what: &str| {
+        assert_eq!(file.take.labels, labels, "{what}");
+        assert_eq!(file.take.source.unit, mocap_core::LengthUnit::Millimetre, "{what}");
+        assert_eq!((file.take.frame_count(), file.take.frame_rate), (40, 120.0), "{what}");
+        assert!(warned(file, "from the header alone"), "{what}: {:?}", file.warnings);
+        let mut expected = take.clone();
+        expected.labels = labels.clone();
+        assert_same_take(&expected, &file.take, 1e-9, what);
+    };
+    // Empty: the section's 4-byte header, then nothing.
+    let mut empty = bytes.clone();
+    empty[512 + 4..data_at].fill(0);
+    check(&c3d::read_bytes(&empty, &ReadOptions::default()).unwrap(), "empty section");
+    // Missing: the data starts at block 2, where the parameters would be.
+    let mut missing = bytes[..512].to_vec();
+    missing[16..18].copy_from_slice(&2u16.to_le_bytes());
+    missing.extend_from_slice(&bytes[data_at..]);
+    check(&c3d::read_bytes(&missing, &ReadOptions::default()).unwrap(), "missing section");
+    // A header that does not describe the file (frames past its end) is still rejected.
+    let mut lying = empty.clone();
+    lying[8..10].copy_from_slice(&400u16.to_le_bytes());
+    let err = c3d::read_bytes(&lying, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("no groups"), "{err}");
+}
+
+/// Issue 11, defect 4: 1000 Hz analog over 60 Hz points, 17 samples per frame as the data
+/// holds: ANALOG:RATE is written as 60 x 17 = 1020 Hz, with a warning.
+#[test]
+fn r11_analog_rate_written_as_whole_samples_per_frame() {
+    let mut take = mm_take(2, 10);
+    take.frame_rate = 60.0;
+    take.analog = Analog {
+        rate: 1000.0,
+        channels: vec![AnalogChannel { label: "Fz".into(), unit: "N".into(), scale: 1.0, ..Default::default() }],
+        sample_count: 170,
+        values: (0..170).map(|i| i as f32).collect(),
+        general_scale: 1.0,
+    };
+    let mut bytes = Vec::new();
+    let warnings = c3d::write(&take, &mut bytes, &WriteOptions::default()).unwrap();
+    assert!(warnings.iter().any(|w| w.message.contains("ANALOG:RATE 1020")), "{warnings:?}");
+    let back = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+    assert!(back.warnings.is_empty(), "{:?}", back.warnings);
+    assert_eq!(back.take.parameters.get("ANALOG", "RATE").and_then(|p| p.float()), Some(1020.0));
+    assert_eq!((back.take.analog.rate, back.take.analog.sample_count), (1020.0, 170));
+    assert_eq!(back.take.analog.values, take.analog.values);
+    assert_eq!(header_word(&bytes, 10), 17);
+    // A whole multiple is written as it is, without a warning.
+    take.analog.rate = 1020.0;
+    assert!(c3d::write(&take, &mut Vec::new(), &WriteOptions::default()).unwrap().is_empty());
+}
+
+/// Issue 11, defect 5: rotation data (ROTATION group) is not carried by a take, so the
+/// reader says it is not read and the writer refuses rather than drop it.
+#[test]
+fn r11_rotation_data_is_never_dropped_silently() {
+    let mut take = mm_take(0, 20);
+    take.parameters.set("ROTATIOX", "USED", vec![], ParamData::Int(vec![21]));
+    let mut bytes = written(&take);
+    // Rename the group: this writer refuses to write a real ROTATION group.
+    let at = bytes.windows(8).position(|w| w == b"ROTATIOX").unwrap();
+    bytes[at + 7] = b'N';
+    let file = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+    assert!(warned(&file, "rotation data (21 rotations per frame"), "{:?}", file.warnings);
+    let err = c3d::write(&file.take, &mut Vec::new(), &WriteOptions::default()).unwrap_err();
+    assert!(matches!(err, mocap_formats::Error::Unsupported { .. }), "{err}");
+    assert!(err.to_string().contains("rotation data"), "{err}");
+    // An empty ROTATION group (no rotations) holds no data: the file is written.
+    let mut empty = file.take.clone();
+    empty.parameters.set("ROTATION", "USED", vec![], ParamData::Int(vec![0]));
+    c3d::write(&empty, &mut Vec::new(), &WriteOptions::default()).unwrap();
 }

@@ -50,7 +50,10 @@ pub fn run(args: &ConvertArgs, quiet: bool) -> anyhow::Result<()> {
             args.output.display()
         );
     }
-    mocap_formats::write(&scene, &args.output, &write).map_err(|e| with_path(e, &args.output))
+    let written =
+        mocap_formats::write_with_warnings(&scene, &args.output, &write).map_err(|e| with_path(e, &args.output))?;
+    print_warnings(&args.output, &written, quiet);
+    Ok(())
 }
 
 /// Never overwrite what we read: compare canonical paths (the output may not exist yet).

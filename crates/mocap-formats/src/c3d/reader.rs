@@ -69,7 +69,14 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
         ));
     }
     let code = bytes[param_start + 3];
+    // No parameter section at all: the header's data start (word 9, little-endian in Intel
+    // and DEC files) is the parameter block, and no processor code is where one would be.
+    let missing_params =
+        Processor::from_code(code).is_none() && u16::from_le_bytes([bytes[16], bytes[17]]) as usize == parameter_block;
     let processor = Processor::from_code(code).unwrap_or_else(|| {
+        if missing_params {
+            return Processor::Intel;
+        }
         warnings.push(
             (param_start + 3) as u64,
             format!("unknown processor code {code} (expected 84, 85 or 86); assuming Intel"),
@@ -77,8 +84,31 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
         Processor::Intel
     });
     let header = Header::parse(header_block, processor);
-    let parameters = params::parse(bytes, param_start, processor, &mut warnings)?;
-    let layout = resolve_layout(bytes.len(), &header, &parameters, &mut warnings)?;
+    // Blocks the parameter section declares (at least one): data cannot start inside them.
+    let params_end =
+        if missing_params { parameter_block } else { parameter_block + (bytes[param_start + 2] as usize).max(1) };
+    let parameters = if missing_params && header_is_usable(&header, parameter_block, bytes.len()) {
+        // The data starts where the parameters would: there are none.
+        warnings.push(
+            16,
+            "the file has no parameter section (the header's data start is its parameter block); reading it \
+             from the header alone: labels Point1..., units mm",
+        );
+        Parameters::default()
+    } else {
+        match params::parse(bytes, param_start, processor, &mut warnings) {
+            Ok(ps) => ps,
+            Err(e) if header_is_usable(&header, parameter_block, bytes.len()) => {
+                warnings.push(
+                    param_start as u64,
+                    format!("{e}; reading the file from the header alone: labels Point1..., units mm"),
+                );
+                Parameters::default()
+            }
+            Err(e) => return Err(e),
+        }
+    };
+    let layout = resolve_layout(bytes.len(), &header, &parameters, params_end, &mut warnings)?;
 
     let declared_units = strings(&parameters, "POINT", "UNITS").into_iter().next().filter(|u| !u.is_empty());
     let unit = match (options.unit, declared_units.as_deref().map(LengthUnit::parse_lenient)) {
@@ -114,23 +144,53 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     decode_points(data, &layout, processor, source, &mut take);
     take.analog = decode_analog(data, &layout, processor, &parameters, &mut warnings);
     take.events = events(&parameters, &header);
+    if let Some(n) = count(&parameters, "ROTATION", "USED").filter(|&n| n > 0) {
+        warnings.push(
+            None,
+            format!(
+                "the file holds C3D rotation data ({n} rotations per frame, ROTATION group) in a section of its \
+                 own, which is not read: only points, analog and events are (writing the take as C3D is refused)"
+            ),
+        );
+    }
     take.parameters = parameters;
     let storage = format!("{}-{}", processor.name(), if layout.float { "float" } else { "int16" });
     Ok(MarkerFile { take, declared_units, warnings, storage: Some(storage) })
 }
 
-/// Reconciles header and parameters. Parameters win (they are what editors update);
-/// disagreements are warnings, and the data actually present bounds the frame count.
-fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings) -> Result<Layout, Error> {
-    let points = match count(ps, "POINT", "USED") {
-        Some(n) => {
-            if n != header.point_count as u32 {
-                w.push(2, format!("header says {} points, POINT:USED says {n}; using POINT:USED", header.point_count));
-            }
-            n as usize
-        }
-        None => header.point_count as usize,
-    };
+/// Whether the header alone describes a readable file: a positive rate, a frame range, a
+/// finite nonzero scale, a data start after the parameter block, and the declared frames
+/// all in the file. Files without (usable) parameters are read from it, as the
+/// standard's header-only readers do.
+fn header_is_usable(header: &Header, parameter_block: usize, len: usize) -> bool {
+    let word = if header.scale < 0.0 { 4 } else { 2 };
+    let frame_bytes = (header.point_count as usize * 4 + header.analog_per_frame as usize) * word;
+    let frames = (header.last_frame as usize + 1).saturating_sub(header.first_frame as usize);
+    let data_offset = (header.data_start as usize).saturating_sub(1) * BLOCK;
+    header.frame_rate.is_finite()
+        && header.frame_rate > 0.0
+        && header.scale.is_finite()
+        && header.scale != 0.0
+        && header.first_frame > 0
+        && frames > 0
+        && frame_bytes > 0
+        && header.data_start as usize >= parameter_block
+        && data_offset + frames * frame_bytes <= len
+}
+
+/// Reconciles header and parameters. Parameters win (they are what editors update)
+/// unless the file's size says the header is right; disagreements are warnings, and the
+/// data actually present bounds the frame count. `params_end` is the first block after
+/// the parameter section.
+fn resolve_layout(
+    len: usize,
+    header: &Header,
+    ps: &Parameters,
+    params_end: usize,
+    w: &mut Warnings,
+) -> Result<Layout, Error> {
+    let used = count(ps, "POINT", "USED");
+    let points = used.map_or(header.point_count as usize, |n| n as usize);
     let scale = match float(ps, "POINT", "SCALE") {
         Some(s) if s.is_finite() => {
             if s.signum() != header.scale.signum() && header.scale != 0.0 {
@@ -160,6 +220,30 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
         }
     };
     let data_start = match count(ps, "POINT", "DATA_START") {
+        Some(b) if b > 0 && (b as usize) < params_end => {
+            // Into the header or the parameters: the header's word may still be right.
+            let by_header = header.data_start as usize;
+            if by_header < params_end || (by_header - 1) * BLOCK > len {
+                return Err(Error::parse(
+                    Format::C3d,
+                    16,
+                    format!(
+                        "POINT:DATA_START says the data starts at block {b}, inside the header or the parameter \
+                         section (blocks 1-{}), and the header's block {by_header} does not fit the file either",
+                        params_end - 1
+                    ),
+                ));
+            }
+            w.push(
+                16,
+                format!(
+                    "POINT:DATA_START says block {b}, inside the header or the parameter section (blocks 1-{}); \
+                     using the header's block {by_header}",
+                    params_end - 1
+                ),
+            );
+            by_header
+        }
         Some(b) if b > 0 => {
             if b != header.data_start as u32 && header.data_start > 0 {
                 w.push(
@@ -211,7 +295,14 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
         _ => header_frames.unwrap_or(0),
     } as usize;
 
-    let channels = count(ps, "ANALOG", "USED").map_or(0, |n| n as usize);
+    let channels = match count(ps, "ANALOG", "USED") {
+        Some(n) => n as usize,
+        // No ANALOG group at all (a header-only file): the header's words say it.
+        None if ps.group("ANALOG").is_none() && header.analog_per_frame > 0 => {
+            header.analog_per_frame as usize / header.analog_samples_per_frame.max(1) as usize
+        }
+        None => 0,
+    };
     let analog_rate_param = float(ps, "ANALOG", "RATE").filter(|r| r.is_finite() && *r > 0.0);
     let samples_per_frame = if channels == 0 {
         0
@@ -235,6 +326,28 @@ fn resolve_layout(len: usize, header: &Header, ps: &Parameters, w: &mut Warnings
         frame_rate,
         analog_rate: analog_rate_param.map_or(frame_rate * samples_per_frame as f64, decimal),
     };
+    if let Some(n) = used
+        && n != header.point_count as u32
+    {
+        // The data layout hangs on this too: believe the count under which the declared
+        // frames fit the file (POINT:USED when both do).
+        let in_file = len.saturating_sub(data_offset);
+        let fits = |p: usize| frames.saturating_mul((p * 4 + layout.analog_per_frame()) * layout.word()) <= in_file;
+        let by_header = header.point_count as usize;
+        if !fits(layout.points) && fits(by_header) {
+            w.push(
+                2,
+                format!(
+                    "header says {by_header} points, POINT:USED says {n}; the {frames} declared frames fit the file \
+                     only with {by_header}; using the header"
+                ),
+            );
+            layout.points = by_header;
+        } else {
+            w.push(2, format!("header says {by_header} points, POINT:USED says {n}; using POINT:USED"));
+        }
+    }
+    let points = layout.points;
     if channels > 0 && layout.analog_per_frame() != header.analog_per_frame as usize {
         // The data layout hangs on this: believe whichever the file's size supports.
         let by_header = header.analog_per_frame as usize;

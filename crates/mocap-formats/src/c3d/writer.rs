@@ -3,7 +3,7 @@
 use super::Storage;
 use super::header::{BLOCK, Header};
 use super::params;
-use crate::{Error, Format, WriteOptions};
+use crate::{Error, Format, Warnings, WriteOptions};
 use mocap_core::{Conventions, MarkerTake, ParamData, Parameters, UpAxis};
 use rayon::prelude::*;
 use std::io::Write;
@@ -17,13 +17,30 @@ const INT_RANGE: f64 = 32000.0;
 ///
 /// The take's raw parameter groups are written back with every parameter that
 /// describes the data (counts, scale, rate, labels, analog scaling, events) set from the
-/// take, so the file is self-consistent whatever was edited.
-pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) -> Result<(), Error> {
+/// take, so the file is self-consistent whatever was edited. What the writer had to
+/// change to keep the file consistent (an analog rate that is not a whole multiple of the
+/// point rate) comes back as warnings.
+///
+/// A take whose parameters declare C3D rotation data (`ROTATION:USED` above 0) is
+/// refused: its data lives in a section of its own that a take does not carry, and
+/// writing the file without it would drop it.
+pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) -> Result<Warnings, Error> {
+    let mut warnings = Warnings::default();
     let conv = Conventions { unit: options.unit.unwrap_or(take.source.unit), up: options.up.unwrap_or(take.source.up) };
     let n = take.marker_count();
     let frames = take.frame_count();
     let limit = |reason: String| Error::Limit { format: Format::C3d, reason };
     take.check().map_err(|reason| Error::Unsupported { format: Format::C3d, reason })?;
+    if let Some(rotations) = take.parameters.get("ROTATION", "USED").and_then(|p| p.count()).filter(|&n| n > 0) {
+        return Err(Error::Unsupported {
+            format: Format::C3d,
+            reason: format!(
+                "the take holds C3D rotation data ({rotations} rotations per frame, ROTATION group), which is not \
+                 carried from the file it was read from; writing it would drop that data (write .trc for the \
+                 points only, or remove the ROTATION group)"
+            ),
+        });
+    }
     if n > 65535 {
         return Err(limit(format!("{n} markers (C3D holds at most 65535)")));
     }
@@ -46,6 +63,17 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
                 ),
             });
         }
+        let stated = spf as f64 * take.frame_rate;
+        if (analog.rate - stated).abs() > 1e-6 * stated {
+            warnings.push(
+                None,
+                format!(
+                    "analog rate {} Hz is not a whole multiple of the point rate {} Hz; writing ANALOG:RATE {stated} \
+                     ({spf} samples per frame, as the data holds)",
+                    analog.rate, take.frame_rate
+                ),
+            );
+        }
         spf
     };
     let analog_per_frame = channels * spf;
@@ -57,7 +85,7 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     let float = options.c3d_storage == Storage::Float;
     let mut ps = take.parameters.clone();
     let encoding = AnalogEncoding::choose(take, float);
-    describe(&mut ps, take, conv, scale, frames, &encoding);
+    describe(&mut ps, take, conv, scale, frames, spf, &encoding);
     let param_bytes = params::write(&ps)?;
     let param_blocks = param_bytes.len() / BLOCK;
     let data_start = 2 + param_blocks;
@@ -90,7 +118,7 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     let pad = (BLOCK - data.len() % BLOCK) % BLOCK;
     out.write_all(&vec![0u8; pad])?;
     out.flush()?;
-    Ok(())
+    Ok(warnings)
 }
 
 /// The POINT:SCALE to write: negative for float storage. Int16 storage needs a scale
@@ -129,6 +157,7 @@ fn describe(
     conv: Conventions,
     scale: f32,
     frames: usize,
+    spf: usize,
     encoding: &AnalogEncoding,
 ) {
     let int = |v: usize| ParamData::Int(vec![v.min(65535) as u16 as i16]);
@@ -163,7 +192,9 @@ fn describe(
     let a = &take.analog;
     let channels = a.channels.len();
     ps.set("ANALOG", "USED", vec![], int(channels));
-    let analog_rate = if channels > 0 { a.rate } else { take.frame_rate };
+    // The standard: ANALOG:RATE is the point rate times the samples per frame.
+    let stated = take.frame_rate * spf.max(1) as f64;
+    let analog_rate = if channels > 0 && (a.rate - stated).abs() <= 1e-6 * stated { a.rate } else { stated };
     ps.set("ANALOG", "RATE", vec![], ParamData::Float(vec![analog_rate as f32]));
     ps.set("ANALOG", "GEN_SCALE", vec![], ParamData::Float(vec![a.general_scale]));
     set_list(ps, "ANALOG", "LABELS", &a.channels.iter().map(|c| c.label.clone()).collect::<Vec<_>>());
@@ -213,8 +244,9 @@ fn describe(
             }
         }
     }
-    // Rotation data lives in a section of its own that a take does not carry; a ROTATION
-    // group without it makes readers (ezc3d) reject the file, so the group goes too.
+    // Rotation data lives in a section of its own that a take does not carry (`write`
+    // refuses a take that has some); an empty ROTATION group without it makes readers
+    // (ezc3d) reject the file, so the group goes too.
     ps.groups.retain(|g| !g.name.eq_ignore_ascii_case("ROTATION"));
 }
 
