@@ -179,6 +179,14 @@ fn bvh_round_trips_through_glb_and_gltf() {
             let names: Vec<&str> = back.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
             let source_names: Vec<&str> = source.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
             assert_eq!(names, source_names, "{name}.{ext}");
+            // End sites come back from their `<joint>_end` leaves (issue 11).
+            for (a, b) in source.skeleton.joints.iter().zip(&back.skeleton.joints) {
+                let (x, y) = (a.end_site, b.end_site);
+                assert_eq!(x.is_some(), y.is_some(), "{name}.{ext}: {} end site", a.name);
+                if let (Some(x), Some(y)) = (x, y) {
+                    assert!(x.distance(y) < TOLERANCE, "{name}.{ext}: {} end site {x} vs {y}", a.name);
+                }
+            }
             let worst = worst_distance((&source.skeleton, &source.motion), (&back.skeleton, &back.motion));
             assert!(worst < TOLERANCE, "{name}.{ext}: joints move {worst} m");
             assert!(back.warnings.is_empty(), "{name}.{ext}: {:?}", back.warnings);
@@ -257,7 +265,15 @@ fn glb_world_matrices_match_forward_kinematics() {
     }
     let skin = file.skins().next().unwrap();
     let joints: Vec<usize> = skin.joints().map(|j| j.index()).collect();
-    assert_eq!(joints.len(), skeleton.len());
+    // The joints, then one static leaf joint `<joint>_end` per end site (issue 11).
+    let ends: Vec<usize> = (0..skeleton.len()).filter(|&k| skeleton.joints[k].end_site.is_some()).collect();
+    assert!(!ends.is_empty());
+    assert_eq!(joints.len(), skeleton.len() + ends.len());
+    for (e, &k) in ends.iter().enumerate() {
+        let node = &nodes[joints[skeleton.len() + e]];
+        assert_eq!(node.name().unwrap(), format!("{}_end", skeleton.joints[k].name));
+        assert_eq!(parent[node.index()], Some(joints[k]));
+    }
     let ibm = floats(&skin.inverse_bind_matrices().unwrap(), blob);
     for f in [0, frames / 3, frames / 2, frames - 1] {
         let world = |mut i: usize| {
@@ -272,7 +288,7 @@ fn glb_world_matrices_match_forward_kinematics() {
             }
         };
         let expected = motion.world_positions(skeleton, f);
-        for (k, &node) in joints.iter().enumerate() {
+        for (k, &node) in joints.iter().take(skeleton.len()).enumerate() {
             assert_eq!(nodes[node].name(), Some(skeleton.joints[k].name.as_str()));
             let p = UpAxis::Y.to_z_up(world(node).w_axis.truncate());
             assert!(p.distance(expected[k]) < TOLERANCE, "frame {f} joint {k}: {p} vs {}", expected[k]);
@@ -455,6 +471,39 @@ fn two_joints() -> (Skeleton, Motion) {
         motion.translations[2 * f] += Vec3::new(0.05 * f as f32, 0.0, 0.0);
     }
     (skeleton, motion)
+}
+
+/// Issue 11, defect 6: end sites are written as static leaf joints `<joint>_end` and
+/// folded back on read; a `_end` joint that moves, or whose parent is not its namesake,
+/// stays a joint.
+#[test]
+fn r11_end_sites_are_leaf_joints_folded_back_on_read() {
+    let (mut skeleton, motion) = two_joints();
+    skeleton.joints[1].end_site = Some(Vec3::new(0.0, 0.25, 0.05));
+    let scene = Scene { skeleton: Some((&skeleton, &motion)), markers: None };
+    let json = gltf_json(&scene);
+    let end = json["nodes"].as_array().unwrap().iter().position(|n| n["name"] == "arm_end").expect("an arm_end node");
+    assert_eq!(json["skins"][0]["joints"].as_array().unwrap().len(), 3);
+    assert!(json["skins"][0]["joints"].as_array().unwrap().contains(&end.into()));
+    let t = &json["nodes"][end]["translation"];
+    // Y up in the file: ours (0, 0.25, 0.05) is (0, 0.05, -0.25) there.
+    assert_eq!(t, &serde_json::json!([0.0, 0.05, -0.25]));
+    for binary in [true, false] {
+        let back = read(&write(&scene, binary));
+        assert_eq!(back.skeleton.len(), 2);
+        let e = back.skeleton.joints[1].end_site.expect("arm's end site");
+        assert!(e.distance(Vec3::new(0.0, 0.25, 0.05)) < 1e-6, "{e}");
+        assert_eq!(back.skeleton.joints[0].end_site, None);
+        assert!(worst_distance((&skeleton, &motion), (&back.skeleton, &back.motion)) < TOLERANCE);
+    }
+    // A joint that only looks like a tip: `root_end` under `arm` is not arm's; kept.
+    let mut odd = skeleton.clone();
+    odd.joints[1].end_site = None;
+    odd.joints.push(Joint { name: "root_end".into(), parent: Some(1), offset: Vec3::X, end_site: None });
+    let odd_motion = Motion::rest(&odd, 24.0, 3);
+    let back = read(&write(&Scene { skeleton: Some((&odd, &odd_motion)), markers: None }, true));
+    assert_eq!(back.skeleton.len(), 3);
+    assert_eq!(back.skeleton.joints[1].end_site, None);
 }
 
 /// An `Armature` ancestor with a rotation and a 0.01 scale (as FBX2glTF writes one) is

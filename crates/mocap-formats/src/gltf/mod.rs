@@ -14,7 +14,8 @@
 //!   = offset, identity rest rotation), and a skin over those nodes whose inverse bind
 //!   matrices invert each joint's rest world matrix. There is no mesh: the validator accepts
 //!   a skin without one, and importers such as Blender's build the armature from the skin.
-//!   End sites are not written.
+//!   A joint's end site is a static leaf joint `<joint>_end` (in the skin, after the
+//!   joints), as the FBX writer and Blender store bone tips.
 //! - One animation, `take`: per joint a rotation channel, and a translation channel for the
 //!   root and for joints that some frame moves off their rest offset; LINEAR interpolation
 //!   at times `frame / frame_rate` (one time accessor per rate), rotations kept in one
@@ -34,6 +35,8 @@
 //!   the joint's motion; uniform scale is folded into offsets and translations, and a
 //!   non-uniform one is replaced by its mean with a warning. Offsets are the rest-pose
 //!   (node TRS) translations.
+//! - A leaf joint named after its parent joint plus `_end` whose translation never leaves
+//!   its rest offset becomes the parent's end site instead of a joint.
 //! - The first animation (others are listed in a warning), sampled at a rate inferred from
 //!   the most common keyframe spacing: the stored `frameRate` where it agrees, else a common
 //!   rate (24, 25, 30, 60, 120, ...) within 0.1%, else the spacing itself. Frame 0 is the
@@ -52,6 +55,8 @@ use crate::{Error, ReadOptions, Scene, SkeletalFile, WriteOptions};
 use mocap_core::{Quat, UpAxis, Vec3};
 use std::io::Write;
 
+/// Suffix of the leaf joint that stores a joint's end site.
+const END_SUFFIX: &str = "_end";
 /// Name of the root node above the joints.
 const ROOT_NODE: &str = "Armature";
 /// Name of the root node above the marker nodes.

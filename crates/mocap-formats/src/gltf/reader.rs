@@ -564,6 +564,7 @@ impl File<'_> {
             }
             Motion { frame_rate: timing.rate, joint_count: n, rotations, translations }
         };
+        let (skeleton, motion) = fold_end_sites(skeleton, motion);
         Ok((skeleton, motion, markers))
     }
 
@@ -895,4 +896,61 @@ fn sample_curve(c: &Curve, timing: Timing, rotation: bool) -> impl Iterator<Item
             [0, 1, 2, 3].map(|i| a[i] + (b[i] - a[i]) * u)
         }
     })
+}
+
+/// Leaf joints named after their parent plus `_end` whose translation never leaves their
+/// rest offset (how this writer, the FBX one and Blender store bone tips) become their
+/// parent's end site.
+fn fold_end_sites(skeleton: Skeleton, motion: Motion) -> (Skeleton, Motion) {
+    let n = skeleton.joints.len();
+    let frames = motion.translations.len().checked_div(n).unwrap_or(0);
+    let mut has_child = vec![false; n];
+    for j in &skeleton.joints {
+        if let Some(p) = j.parent {
+            has_child[p] = true;
+        }
+    }
+    let is_tip = |k: usize| {
+        let j = &skeleton.joints[k];
+        let Some(p) = j.parent else { return false };
+        !has_child[k]
+            && skeleton.joints[p].end_site.is_none()
+            && j.name.strip_suffix(super::END_SUFFIX) == Some(skeleton.joints[p].name.as_str())
+            && (0..frames).all(|f| (motion.translations[f * n + k] - j.offset).abs().max_element() <= 1e-6)
+    };
+    let tips: Vec<bool> = (0..n).map(is_tip).collect();
+    if !tips.contains(&true) {
+        return (skeleton, motion);
+    }
+    // New index of each kept joint.
+    let mut index = vec![usize::MAX; n];
+    let mut kept = 0;
+    for k in 0..n {
+        if !tips[k] {
+            index[k] = kept;
+            kept += 1;
+        }
+    }
+    let mut joints: Vec<Joint> = Vec::with_capacity(kept);
+    for (k, j) in skeleton.joints.iter().enumerate() {
+        if !tips[k] {
+            joints.push(Joint { parent: j.parent.map(|p| index[p]), ..j.clone() });
+        }
+    }
+    for (k, j) in skeleton.joints.iter().enumerate() {
+        if tips[k] {
+            let p = index[j.parent.expect("a tip has a parent")];
+            joints[p].end_site = Some(j.offset);
+        }
+    }
+    fn keep<T: Copy>(v: &[T], tips: &[bool]) -> Vec<T> {
+        v.iter().enumerate().filter(|(i, _)| !tips[i % tips.len()]).map(|(_, x)| *x).collect()
+    }
+    let motion = Motion {
+        frame_rate: motion.frame_rate,
+        joint_count: kept,
+        rotations: keep(&motion.rotations, &tips),
+        translations: keep(&motion.translations, &tips),
+    };
+    (Skeleton { joints }, motion)
 }

@@ -156,6 +156,11 @@ impl Builder {
         // Joint i is node `first + i`, so parents and children are known before they exist.
         let first = armature.value() as u32 + 1;
         let node = |i: usize| Index::<json::Node>::new(first + i as u32);
+        // End sites are static leaf joints `<joint>_end` after the joints (nodes
+        // `first + n + k`), as the FBX writer stores them, so importers see each leaf
+        // bone's length; the reader folds them back.
+        let ends: Vec<(usize, Vec3)> =
+            skeleton.joints.iter().enumerate().filter_map(|(i, j)| j.end_site.map(|e| (i, e))).collect();
         let mut children = vec![Vec::new(); n];
         let mut roots = Vec::new();
         for (i, j) in skeleton.joints.iter().enumerate() {
@@ -163,6 +168,9 @@ impl Builder {
                 Some(p) => children[p].push(node(i)),
                 None => roots.push(node(i)),
             }
+        }
+        for (k, &(i, _)) in ends.iter().enumerate() {
+            children[i].push(node(n + k));
         }
         for (j, kids) in skeleton.joints.iter().zip(children) {
             self.root.push(json::Node {
@@ -172,13 +180,22 @@ impl Builder {
                 ..Default::default()
             });
         }
+        for &(i, end) in &ends {
+            self.root.push(json::Node {
+                name: Some(format!("{}{}", skeleton.joints[i].name, super::END_SUFFIX)),
+                translation: Some(from_z_up(end).to_array()),
+                ..Default::default()
+            });
+        }
         self.root.nodes[armature.value()].children = Some(roots);
 
         // Rest rotations are identity, so a joint's rest world matrix is a translation by
         // its rest position and the inverse bind matrix the opposite translation.
-        let rest = skeleton.rest_positions();
-        let ibm = self.accessor(n, Type::Mat4, None, |buf| {
-            buf.reserve(n * 64);
+        let mut rest = skeleton.rest_positions();
+        let tips: Vec<Vec3> = ends.iter().map(|&(i, end)| rest[i] + end).collect();
+        rest.extend(tips);
+        let ibm = self.accessor(rest.len(), Type::Mat4, None, |buf| {
+            buf.reserve(rest.len() * 64);
             for p in &rest {
                 let p = from_z_up(*p);
                 put(buf, &[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, -p.x, -p.y, -p.z, 1.0]);
@@ -188,7 +205,7 @@ impl Builder {
             extensions: None,
             extras: None,
             inverse_bind_matrices: Some(ibm),
-            joints: (0..n).map(node).collect(),
+            joints: (0..rest.len()).map(node).collect(),
             name: Some(ROOT_NODE.into()),
             skeleton: Some(armature),
         });
