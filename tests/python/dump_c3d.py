@@ -80,6 +80,7 @@ py-c3d
 """
 
 import argparse
+import resource
 import json
 import math
 import sys
@@ -196,7 +197,17 @@ def main(argv=None):
     ap.add_argument("--reader", choices=["ezc3d", "pyc3d"], required=True)
     ap.add_argument("input")
     ap.add_argument("out_prefix")
+    ap.add_argument(
+        "--memory-limit-mb",
+        type=int,
+        default=0,
+        help="cap this process's address space (RLIMIT_AS); a reader that runs out raises "
+        "MemoryError (reported as its refusal) or is killed (crosscheck.rs reports that)",
+    )
     args = ap.parse_args(argv)
+    if args.memory_limit_mb > 0:
+        limit = args.memory_limit_mb << 20
+        resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
 
     result = {
         "ok": False,

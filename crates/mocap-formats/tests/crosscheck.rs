@@ -23,6 +23,11 @@
 //! - analog values within 1e-4 relative or 1e-3 absolute;
 //! - point and analog labels (both Python readers agree on every file they read).
 //!
+//! Each Python reader runs under a memory limit ([`READER_MEMORY_MB`], `RLIMIT_AS`) and a
+//! time limit ([`READER_TIME`]); one that runs out of either counts as that reader
+//! rejecting the file, shown as `(mem/time)` in the table, so the test does not depend
+//! on a big machine.
+//!
 //! Files a Python reader rejects but we read are fine (listed). Files we reject but a
 //! Python reader reads fail, unless [`KNOWN`] lists them.
 
@@ -39,6 +44,14 @@ use std::sync::Mutex;
 /// Documented differences between a Python reader and ours: a mismatch of this
 /// kind, for this file and reader, is reported as known instead of failing.
 const KNOWN: &[Known] = &[
+    Known {
+        file: "c3dorg_s27_kyowadengyo.c3d",
+        reader: Reader::Ezc3d,
+        check: Check::Counts,
+        reason: "the header says 11 points, POINT:USED 12 (11 labels); the 152 declared frames fit the \
+                 file only with 11, so we read 11 x 152 (issue 11); ezc3d believes POINT:USED and reads \
+                 12 points per frame, misaligned (py-c3d refuses the disagreement)",
+    },
     Known {
         file: "c3dorg_s28_type1.c3d",
         reader: Reader::Ezc3d,
@@ -169,26 +182,93 @@ fn find_python(root: &Path) -> Result<PathBuf, String> {
     Err(format!("{msg} (pip install -r tests/python/requirements.txt)"))
 }
 
+/// Address space each Python reader may use: ezc3d climbs to 12.6 GB on a broken
+/// parameter section (c3dorg_s18) before it gives up, which the kernel may not allow.
+const READER_MEMORY_MB: u64 = 3072;
+/// Wall-clock time each Python reader may take for one file.
+const READER_TIME: std::time::Duration = std::time::Duration::from_secs(120);
+/// How a refusal for running out of memory or time starts, so the table can say so.
+const RESOURCE_OUT: &str = "out of memory or time";
+
+impl Dump {
+    /// A Python reader's refusal that the dump script could not write itself.
+    fn refused(error: String) -> Dump {
+        Dump {
+            ok: false,
+            error,
+            points: 0,
+            frames: 0,
+            analog_channels: 0,
+            analog_samples: 0,
+            labels: Vec::new(),
+            analog_labels: Vec::new(),
+            point_data: Vec::new(),
+            analog: Vec::new(),
+        }
+    }
+}
+
+/// Whether a Python reader's refusal is running out of memory or time: what this test
+/// says when the process died or overran, or what the reader raised under the limit
+/// (py-c3d's numpy `MemoryError`, ezc3d's `RuntimeError: std::bad_alloc`).
+fn out_of_resources(error: &str) -> bool {
+    error.contains(RESOURCE_OUT) || error.contains("MemoryError") || error.contains("bad_alloc")
+}
+
 fn run_dump(python: &Path, script: &Path, file: &Path, reader: Reader, out_dir: &Path) -> Result<Dump, String> {
+    run_dump_limited(python, script, file, reader, out_dir, READER_MEMORY_MB)
+}
+
+/// [`run_dump`] under a memory limit of `memory_mb`.
+fn run_dump_limited(
+    python: &Path,
+    script: &Path,
+    file: &Path,
+    reader: Reader,
+    out_dir: &Path,
+    memory_mb: u64,
+) -> Result<Dump, String> {
     let stem = file.file_stem().unwrap_or_default().to_string_lossy();
     let prefix = out_dir.join(format!("{stem}.{}", reader.arg()));
     let json_path = out_dir.join(format!("{stem}.{}.json", reader.arg()));
     let bin_path = out_dir.join(format!("{stem}.{}.bin", reader.arg()));
-    let out = Command::new(python)
+    let stderr_path = out_dir.join(format!("{stem}.{}.stderr", reader.arg()));
+    let stderr = std::fs::File::create(&stderr_path).map_err(|e| format!("{}: {e}", stderr_path.display()))?;
+    let mut child = Command::new(python)
         .arg(script)
         .args(["--reader", reader.arg()])
+        .arg(format!("--memory-limit-mb={memory_mb}"))
         .arg(file)
         .arg(&prefix)
         .env("OPENBLAS_NUM_THREADS", "1")
-        .output()
+        .stdout(std::process::Stdio::null())
+        .stderr(stderr)
+        .spawn()
         .map_err(|e| format!("cannot run {}: {e}", python.display()))?;
-    if !out.status.success() {
-        return Err(format!(
-            "dump_c3d.py --reader {} failed ({}): {}",
-            reader.arg(),
-            out.status,
-            String::from_utf8_lossy(&out.stderr).trim()
-        ));
+    let started = std::time::Instant::now();
+    let status = loop {
+        match child.try_wait().map_err(|e| format!("waiting for dump_c3d.py: {e}"))? {
+            Some(status) => break status,
+            None if started.elapsed() > READER_TIME => {
+                let _ = child.kill();
+                let _ = child.wait();
+                return Ok(Dump::refused(format!("{RESOURCE_OUT}: ran past the {} s limit", READER_TIME.as_secs())));
+            }
+            None => std::thread::sleep(std::time::Duration::from_millis(20)),
+        }
+    };
+    if !status.success() {
+        use std::os::unix::process::ExitStatusExt as _;
+        let stderr = std::fs::read_to_string(&stderr_path).unwrap_or_default();
+        let last = stderr.trim().lines().last().unwrap_or("").to_string();
+        // Under RLIMIT_AS a C++ allocation failure aborts (std::bad_alloc uncaught) or the
+        // kernel kills: the reader ran out of memory, which counts as its refusal.
+        if status.signal().is_some() || last.contains("MemoryError") || stderr.contains("bad_alloc") {
+            return Ok(Dump::refused(format!(
+                "{RESOURCE_OUT}: died ({status}) under the {memory_mb} MB memory limit: {last}"
+            )));
+        }
+        return Err(format!("dump_c3d.py --reader {} failed ({status}): {}", reader.arg(), stderr.trim()));
     }
     let text = std::fs::read_to_string(&json_path).map_err(|e| format!("{}: {e}", json_path.display()))?;
     let json: Value = serde_json::from_str(&text).map_err(|e| format!("{}: {e}", json_path.display()))?;
@@ -430,7 +510,9 @@ impl Outcome {
             Outcome::Agree { known } if known.is_empty() => "ok".into(),
             Outcome::Agree { .. } => "ok (known diff)".into(),
             Outcome::Mismatch { .. } => "MISMATCH".into(),
+            Outcome::TheyReject(e) if out_of_resources(e) => "it rejects (mem/time)".into(),
             Outcome::TheyReject(_) => "it rejects".into(),
+            Outcome::BothReject(e) if out_of_resources(e) => "both reject (mem/time)".into(),
             Outcome::BothReject(_) => "both reject".into(),
             Outcome::WeReject { known: Some(_), .. } => "we reject (known)".into(),
             Outcome::WeReject { known: None, .. } => "WE REJECT".into(),
@@ -618,6 +700,9 @@ fn files_we_write_read_back_in_ezc3d_and_py_c3d() {
     sources.sort();
     for source in &sources {
         let Ok(take) = read_ours(source) else { continue };
+        if take.parameters.get("ROTATION", "USED").and_then(|p| p.count()).is_some_and(|n| n > 0) {
+            continue; // rotation data is not carried, so the writer refuses (tests/c3d.rs, r11)
+        }
         for (tag, storage) in [("float", c3d::Storage::Float), ("int16", c3d::Storage::Int16)] {
             let path = tmp.path().join(format!("{}.{tag}.c3d", source.file_stem().unwrap().to_string_lossy()));
             let options = mocap_formats::WriteOptions { c3d_storage: storage, ..Default::default() };
@@ -653,4 +738,48 @@ fn files_we_write_read_back_in_ezc3d_and_py_c3d() {
     let failures = failures.into_inner().unwrap();
     eprintln!("written-file cross-check: {} files x 2 readers, {} failures", written.len(), failures.len());
     assert!(failures.is_empty(), "files we write disagree with Python readers:\n  {}", failures.join("\n  "));
+}
+
+/// Issue 11: a Python reader that runs out of memory counts as rejecting the file, so the
+/// cross-check passes on a small machine. A file this test makes (40 markers x 60,000
+/// frames, 38 MB; measured peaks: ezc3d 635 MB resident, py-c3d 334 MB) is
+/// read by both readers under a 200 MB limit, and a small one under the same limit reads
+/// normally (the limit alone does not break the readers).
+#[test]
+fn r11_a_reader_out_of_memory_counts_as_rejecting() {
+    let root = repo_root();
+    let python = match find_python(&root) {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("SKIPPED: reader memory limit: {why}");
+            return;
+        }
+    };
+    let script = root.join("tests/python/dump_c3d.py");
+    let tmp = tempfile::tempdir().expect("temp dir");
+    let take = |markers: usize, frames: usize| {
+        let labels = (0..markers).map(|i| format!("M{i}")).collect();
+        let mut take = MarkerTake::new(100.0, labels, frames);
+        for f in 0..frames {
+            for m in 0..markers {
+                take.set_position(f, m, Vec3::new(f as f32 * 1e-4, m as f32 * 0.01, 1.0));
+            }
+        }
+        take
+    };
+    let small = tmp.path().join("small.c3d");
+    let big = tmp.path().join("big.c3d");
+    mocap_formats::write_markers(&take(4, 100), &small, &Default::default()).unwrap();
+    mocap_formats::write_markers(&take(40, 60_000), &big, &Default::default()).unwrap();
+    const LIMIT_MB: u64 = 200;
+    for reader in Reader::ALL {
+        let ok = run_dump_limited(&python, &script, &small, reader, tmp.path(), LIMIT_MB).unwrap();
+        assert!(ok.ok && ok.frames == 100, "{}: small file under {LIMIT_MB} MB: {}", reader.arg(), ok.error);
+        let out = run_dump_limited(&python, &script, &big, reader, tmp.path(), LIMIT_MB).unwrap_or_else(|e| {
+            panic!("{}: a reader out of memory must be a refusal, not a failure: {e}", reader.arg())
+        });
+        assert!(!out.ok && out_of_resources(&out.error), "{}: {}", reader.arg(), out.error);
+        let cell = outcome("big.c3d", reader, &Ok(take(1, 1)), Ok(&out)).cell();
+        assert_eq!(cell, "it rejects (mem/time)");
+    }
 }
