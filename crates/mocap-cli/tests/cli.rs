@@ -178,6 +178,40 @@ fn bad_input_is_one_line_and_exit_1() {
     }
 }
 
+/// Issue 11: one message each, naming what the user gave: the OS error once for a
+/// missing file, the output path (not the hidden temporary file) for an output folder
+/// that does not exist, and "is a directory" for a folder.
+#[test]
+fn r11_error_messages_name_what_the_user_gave_once() {
+    let tmp = tempfile::tempdir().unwrap();
+    let missing = tmp.path().join("missing.c3d");
+    let out = mocap(&["info", missing.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
+    assert_eq!(err.trim(), format!("mocap: error: {}: No such file or directory (os error 2)", missing.display()));
+
+    let input = tmp.path().join("in.c3d");
+    let mut take = mocap_core::MarkerTake::new(100.0, vec!["A".into()], 3);
+    take.set_position(0, 0, mocap_core::Vec3::ONE);
+    mocap_formats::write_markers(&take, &input, &Default::default()).unwrap();
+    let output = tmp.path().join("missing_dir/x.trc");
+    let out = mocap(&["convert", input.to_str().unwrap(), output.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains(&format!("{}: No such file or directory", output.display())), "{err}");
+    assert!(!err.contains(".tmp") && !err.contains(".x.trc"), "{err}");
+
+    for folder in [tmp.path().to_path_buf(), tmp.path().join("takes.c3d")] {
+        std::fs::create_dir_all(&folder).unwrap();
+        let out = mocap(&["info", folder.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{err}");
+        assert_eq!(err.trim(), format!("mocap: error: {}: is a directory; give a file in it", folder.display()));
+    }
+}
+
 #[test]
 fn units_and_up_overrides_apply() {
     let Some(dir) = shared("c3d") else { return };

@@ -14,6 +14,9 @@ use std::path::Path;
 
 /// Reads any supported file (an AMC with its `--skeleton`), naming the file in errors.
 pub fn load(path: &Path, skeleton: Option<&Path>, options: &ReadOptions) -> anyhow::Result<(Format, Contents)> {
+    if path.is_dir() {
+        bail!("{}: is a directory; give a file in it", path.display());
+    }
     let Some(format) = Format::from_path(path) else {
         bail!("{}: unknown file extension (expected one of {})", path.display(), mocap_formats::EXTENSIONS);
     };
@@ -25,10 +28,12 @@ pub fn load(path: &Path, skeleton: Option<&Path>, options: &ReadOptions) -> anyh
     Ok((format, contents.map_err(|e| with_path(e, path))?))
 }
 
-/// Prefixes the file name unless the error already names it.
+/// Prefixes the file name unless the error already names it. An I/O error's message
+/// already holds the OS error, so it is kept as one message, not as a chain that
+/// `{:#}` would print twice.
 pub fn with_path(e: Error, path: &Path) -> anyhow::Error {
     match e {
-        Error::Io { path: Some(_), .. } => anyhow::Error::new(e),
+        Error::Io { path: Some(_), .. } => anyhow::anyhow!("{e}"),
         e => anyhow::anyhow!("{}: {e}", path.display()),
     }
 }
