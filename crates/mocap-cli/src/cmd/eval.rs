@@ -259,6 +259,7 @@ fn run_ablations(
     quiet: bool,
 ) -> anyhow::Result<()> {
     let mut recipe = SolverTraining { max_takes: args.grid_takes, ..SolverTraining::default() };
+    recipe.reliability = recipe.reliability.with_steps(1000);
     recipe.scale_time(60.0 * args.ablation_minutes / recipe.budget_seconds());
     let protocol = match args.protocol {
         ProtocolChoice::Paper => Protocol::Paper,
@@ -284,7 +285,7 @@ fn run_ablations(
     let _ = writeln!(
         s,
         "# MoCap-Solver ablations on {} ({} takes, seed {}, protocol {})\n\nEvery row trained with the same \
-         reduced budget: {:.1} min of networks on {} training takes.\n",
+         reduced budget: {:.1} min of networks on {} training takes (F_MR: 1000 steps, shared).\n",
         args.data.display(),
         test.len(),
         args.seed,
