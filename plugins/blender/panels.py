@@ -1,0 +1,45 @@
+"""The "MoCap" tab of the 3D Viewport sidebar."""
+
+import bpy
+
+from .operators import MOCAP_OT_export, MOCAP_OT_import_markers, MOCAP_OT_solve_selected
+
+
+class MOCAP_PT_main(bpy.types.Panel):
+    bl_idname = "MOCAP_PT_main"
+    bl_label = "MoCap"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "MoCap"
+
+    def draw(self, context):
+        settings = context.scene.mocap_settings
+        layout = self.layout
+        col = layout.column(align=True)
+        col.prop(settings, "units")
+        col.prop(settings, "update_scene_fps")
+        op = col.operator(MOCAP_OT_import_markers.bl_idname, icon="IMPORT")
+        op.units = settings.units
+        op.update_scene_fps = settings.update_scene_fps
+
+        col = layout.column(align=True)
+        col.prop(settings, "model_path")
+        col.prop(settings, "clean_markers")
+        op = col.operator(MOCAP_OT_solve_selected.bl_idname, icon="ARMATURE_DATA")
+        op.model_path = settings.model_path
+        op.clean_markers = settings.clean_markers
+
+        layout.operator(MOCAP_OT_export.bl_idname, icon="EXPORT")
+
+
+classes = (MOCAP_PT_main,)
+
+
+def register():
+    for cls in classes:
+        bpy.utils.register_class(cls)
+
+
+def unregister():
+    for cls in reversed(classes):
+        bpy.utils.unregister_class(cls)

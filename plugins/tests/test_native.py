@@ -1,0 +1,163 @@
+"""The C ABI through Python ctypes (plugins/common/mocap_native.py, what every plugin uses),
+checked against the CLI's `mocap solve` of the same file by the same build."""
+
+import ctypes
+import os
+import threading
+
+import numpy as np
+import pytest
+
+import mocap_native
+
+
+@pytest.fixture(scope="module")
+def solved(lib, take_path):
+    take = lib.load_take(take_path)
+    solver = lib.solver()
+    return take, solver, solver.solve(take)
+
+
+def test_solve_matches_the_cli(solved, cli_world):
+    take, solver, result = solved
+    assert solver.name in ("holden", "mocap-solver")
+    assert result.frame_count == take.frame_count == 810
+    assert result.frame_rate == take.frame_rate == 120.0
+    names = result.joint_names
+    assert sorted(names) == sorted(cli_world["names"])
+    ours = result.world_positions()
+    theirs = cli_world["world"][:, [cli_world["names"].index(n) for n in names]]
+    assert ours.shape == theirs.shape == (810, len(names), 3)
+    diff = np.abs(ours - theirs).max()
+    print("ctypes world positions vs CLI BVH (independent FK): max |diff| %.3g m" % diff)
+    assert diff < 1e-5
+    # Parents agree with the BVH's hierarchy, by name.
+    for j, p in enumerate(result.parents):
+        q = cli_world["parents"][cli_world["names"].index(names[j])]
+        assert (p < 0 and q < 0) or names[p] == cli_world["names"][q]
+
+
+def test_local_transforms_rebuild_the_world_positions(solved):
+    _, _, result = solved
+    rot, loc, world = result.local_rotations(), result.local_translations(), result.world_positions()
+    parents = result.parents
+    assert np.allclose(np.linalg.norm(rot, axis=-1), 1, atol=1e-5)
+
+    def matrices(q):
+        x, y, z, w = np.moveaxis(q.astype(np.float64), -1, 0)
+        return np.stack([
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ], -2)
+
+    r = matrices(rot)
+    wr = np.zeros_like(r)
+    wp = np.zeros(world.shape)
+    for j, p in enumerate(parents):
+        if p < 0:
+            wr[:, j], wp[:, j] = r[:, j], loc[:, j]
+        else:
+            wr[:, j] = wr[:, p] @ r[:, j]
+            wp[:, j] = wp[:, p] + np.einsum("fij,fj->fi", wr[:, p], loc[:, j])
+    assert np.abs(wp - world).max() < 1e-5
+    root = parents.index(-1)
+    assert np.array_equal(result.root_translations(), world[:, root])
+    rest = result.rest_positions()
+    assert rest.shape == (len(parents), 3) and np.isfinite(rest).all()
+
+
+def test_clean_markers_match_the_cli(solved, cli):
+    ezc3d = pytest.importorskip("ezc3d")
+    take, _, result = solved
+    assert result.marker_labels == take.labels
+    ours = result.clean_markers()
+    c3d = ezc3d.c3d(cli["clean"])
+    unit = c3d["parameters"]["POINT"]["UNITS"]["value"][0].strip()
+    scale = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}[unit]
+    labels = c3d["parameters"]["POINT"]["LABELS"]["value"]
+    theirs = np.transpose(c3d["data"]["points"][:3], (2, 1, 0)) * scale  # (frames, markers, 3)
+    assert [l.strip() for l in labels] == take.labels
+    assert theirs.shape == ours.shape
+    both = ~np.isnan(ours) & ~np.isnan(theirs)
+    assert both.sum() > 0.9 * ours.size
+    diff = np.abs(ours[both] - theirs[both]).max()
+    print("ctypes clean markers vs CLI C3D (read by ezc3d): max |diff| %.3g m" % diff)
+    assert diff < 1e-5
+
+
+def test_take_accessors_and_arrays_round_trip(lib, solved):
+    take, solver, result = solved
+    xyz, valid = take.positions()
+    assert xyz.shape == (take.frame_count, take.marker_count, 3)
+    assert np.isnan(xyz[~valid]).all() and np.isfinite(xyz[valid]).all()
+    assert 0 < valid.mean() <= 1
+    # From arrays (gaps as NaN, no validity array) it solves exactly like the file.
+    again = solver.solve(lib.take_from_arrays(xyz, take.labels, take.frame_rate))
+    assert np.array_equal(again.world_positions(), result.world_positions())
+
+
+def test_save_writes_what_the_cli_writes(solved, cli, tmp_path):
+    _, _, result = solved
+    out = tmp_path / "ctypes.bvh"
+    result.save(str(out))
+    assert out.read_bytes() == open(cli["bvh"], "rb").read()
+    for ext in ("glb", "fbx", "c3d", "trc"):
+        result.save(str(tmp_path / ("ctypes." + ext)))
+        assert (tmp_path / ("ctypes." + ext)).stat().st_size > 1000
+
+
+def test_one_solver_from_several_threads(solved):
+    take, solver, result = solved
+    expected = result.world_positions()
+    out = [None] * 3
+
+    def work(i):
+        out[i] = solver.solve(take).world_positions()
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for w in out:
+        assert np.array_equal(w, expected)
+
+
+def test_bad_calls_raise_with_status_and_message(lib, solved, tmp_path):
+    take, solver, _ = solved
+    missing = str(tmp_path / "missing.c3d")
+    with pytest.raises(mocap_native.MocapError) as e:
+        lib.load_take(missing)
+    assert e.value.name == "IO" and "missing.c3d" in e.value.message
+    foreign = lib.take_from_arrays(np.zeros((10, 3, 3)), ["A", "B", "C"], 100.0)
+    with pytest.raises(mocap_native.MocapError) as e:
+        solver.solve(foreign)
+    assert e.value.name == "INCOMPATIBLE" and e.value.message
+    with pytest.raises(mocap_native.MocapError) as e:
+        lib.take_from_arrays(np.zeros((10, 3, 3)), ["A", "B", "C"], 0.0)
+    assert e.value.name == "INVALID_ARGUMENT"
+    with pytest.raises(mocap_native.MocapError) as e:
+        lib.solver(str(tmp_path / "no-model"))
+    assert e.value.message
+    # NULL handles straight through ctypes: a status, a message, no crash.
+    out = ctypes.c_void_p(1)
+    assert lib.dll.mocap_solve(None, take.handle, ctypes.byref(out)) == 1
+    assert out.value is None
+    assert "solver" in lib.last_error()
+    assert lib.dll.mocap_result_joint_parent(None, 0) == -2
+    assert lib.dll.mocap_take_frame_count(None) == 0
+    assert lib.dll.mocap_result_world_positions(None, None) == 1
+    with pytest.raises(mocap_native.MocapError) as e:
+        _, _, result = solved
+        result.save(str(tmp_path / "x.unknown"))
+    assert e.value.name == "INVALID_ARGUMENT"
+
+
+def test_without_numpy_the_getters_return_flat_arrays(solved, monkeypatch):
+    _, _, result = solved
+    expected = result.world_positions().reshape(-1)
+    monkeypatch.setattr(mocap_native, "np", None)
+    flat = result.world_positions()
+    assert len(flat) == expected.size
+    assert list(flat[:30]) == [float(v) for v in expected[:30]]
