@@ -33,11 +33,25 @@ else
     "$WORK/test_capi" "$TAKE" "$WORK/cli.bvh" "$WORK/cli_clean.c3d" "$WORK/out" 4 || failed+=("C test (shared)")
     "$WORK/test_capi_static" "$TAKE" "$WORK/cli.bvh" "$WORK/cli_clean.c3d" "$WORK/out" 2 || failed+=("C test (static)")
     if command -v valgrind > /dev/null; then
-        stamp "C test under valgrind (memcheck)"
+        # Under valgrind (20-50x slower) the same test runs on the take's first
+        # MOCAP_VALGRIND_FRAMES frames (written by the library), against the CLI's solve of
+        # that shorter file.
+        stamp "C test under valgrind (memcheck), first ${MOCAP_VALGRIND_FRAMES:-120} frames"
+        "$PY" - "$NATIVE/libmocap_capi.so" "$TAKE" "$WORK/short.c3d" "${MOCAP_VALGRIND_FRAMES:-120}" <<'PYEOF'
+import sys
+sys.path.insert(0, "plugins/common")
+import mocap_native
+lib = mocap_native.Library(sys.argv[1])
+take = lib.load_take(sys.argv[2])
+xyz, valid = take.positions()
+n = int(sys.argv[4])
+lib.take_from_arrays(xyz[:n], take.labels, take.frame_rate, valid[:n]).save(sys.argv[3])
+PYEOF
+        "$NATIVE/mocap" solve "$WORK/short.c3d" "$WORK/short.bvh" --markers-out "$WORK/short_clean.c3d"
         t0=$(date +%s)
         if timeout "${MOCAP_VALGRIND_TIMEOUT:-900}" valgrind --quiet --error-exitcode=99 --leak-check=full \
             --errors-for-leak-kinds=definite --show-leak-kinds=definite \
-            "$WORK/test_capi" "$TAKE" "$WORK/cli.bvh" "$WORK/cli_clean.c3d" "$WORK/out" 1; then
+            "$WORK/test_capi" "$WORK/short.c3d" "$WORK/short.bvh" "$WORK/short_clean.c3d" "$WORK/out" 1; then
             echo "valgrind: clean in $(( $(date +%s) - t0 )) s"
         else
             failed+=("C test under valgrind (rc $?)")
