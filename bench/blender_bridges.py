@@ -44,9 +44,9 @@ import bpy
 bpy.ops.wm.read_factory_settings(use_empty=True)
 import io_anim_c3d
 io_anim_c3d.register()
-t0 = time.perf_counter()
+t0, c0 = time.perf_counter(), time.process_time()
 bpy.ops.import_anim.c3d(filepath=%r)
-print("IO_ANIM_C3D_SECONDS", time.perf_counter() - t0)
+print("IO_ANIM_C3D_SECONDS", time.perf_counter() - t0, time.process_time() - c0)
 """ % (addons, path)
     t0 = time.perf_counter()
     try:
@@ -55,7 +55,8 @@ print("IO_ANIM_C3D_SECONDS", time.perf_counter() - t0)
         return {"io_anim_c3d_import_s": None, "io_anim_c3d_timeout_s": timeout}
     for line in out.stdout.splitlines():
         if line.startswith("IO_ANIM_C3D_SECONDS"):
-            return {"io_anim_c3d_import_s": float(line.split()[1]), "io_anim_c3d_process_s": time.perf_counter() - t0}
+            wall, cpu = line.split()[1:3]
+            return {"io_anim_c3d_import_s": round(float(wall), 2), "io_anim_c3d_import_cpu_s": round(float(cpu), 2)}
     return {"io_anim_c3d_error": (out.stderr or out.stdout)[-2000:]}
 
 
@@ -84,20 +85,26 @@ def main():
     bpy.ops.wm.read_factory_settings(use_empty=True)
     bpy.ops.extensions.package_install_files(filepath=args.zip, repo="user_default", enable_on_install=True)
     assert hasattr(bpy.types, "MOCAP_OT_import_markers")
-    t0 = time.perf_counter()
+    # Wall and CPU seconds (this process, all threads): the machine is shared, so the CPU
+    # time is the number that does not depend on the load.
+    t0, c0 = time.perf_counter(), time.process_time()
     assert bpy.ops.mocap.import_markers(filepath=long_take) == {"FINISHED"}
     report["mocap_import_s"] = round(time.perf_counter() - t0, 2)
-    t1 = time.perf_counter()
+    report["mocap_import_cpu_s"] = round(time.process_time() - c0, 2)
+    t1, c1 = time.perf_counter(), time.process_time()
     assert bpy.ops.mocap.solve_selected() == {"FINISHED"}
     report["mocap_solve_and_keys_s"] = round(time.perf_counter() - t1, 2)
+    report["mocap_solve_and_keys_cpu_s"] = round(time.process_time() - c1, 2)
     report["mocap_total_s"] = round(time.perf_counter() - t0, 2)
+    report["load_average_1min"] = os.getloadavg()[0]
     arm = bpy.context.view_layer.objects.active
     report["armature_frame_range"] = list(arm.animation_data.action.frame_range)
     # The solve alone (library call, no Blender), for the split.
     take = lib.load_take(long_take)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     lib.solver().solve(take)
     report["library_solve_only_s"] = round(time.perf_counter() - t2, 2)
+    report["library_solve_only_cpu_s"] = round(time.process_time() - c2, 2)
     if args.io_anim_c3d:
         report.update(run_io_anim_c3d(long_take, args.io_anim_c3d, args.c3d_timeout))
     print(json.dumps(report))
