@@ -201,7 +201,9 @@ fn r11_error_messages_name_what_the_user_gave_once() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(err.contains(&format!("{}: No such file or directory", output.display())), "{err}");
-    assert!(!err.contains(".tmp") && !err.contains(".x.trc"), "{err}");
+    // The temporary folder's own name starts with `.tmp`: look only past it.
+    let shown = err.replace(&tmp.path().display().to_string(), "<tmp>");
+    assert!(!shown.contains(".tmp") && !shown.contains(".x.trc"), "{err}");
 
     for folder in [tmp.path().to_path_buf(), tmp.path().join("takes.c3d")] {
         std::fs::create_dir_all(&folder).unwrap();

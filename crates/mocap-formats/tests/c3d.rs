@@ -413,6 +413,26 @@ fn r11_data_start_inside_the_parameters_uses_the_header() {
     assert!(err.contains("POINT:DATA_START") && err.contains("does not fit"), "{err}");
 }
 
+/// Issue 11, defect 2's limit: a parameter section that claims more blocks than it uses,
+/// with the header and POINT:DATA_START agreeing on a block inside that claim (as c3d.org's
+/// MACsample does), is read from that block, with a warning, not refused.
+#[test]
+fn r11_an_overstated_parameter_block_count_yields_to_an_agreed_data_start() {
+    let take = mm_take(4, 30);
+    let mut bytes = written(&take);
+    let parameter_block = bytes[0] as usize;
+    let at = (parameter_block - 1) * 512 + 2;
+    let data_start = u16::from_le_bytes([bytes[16], bytes[17]]) as usize;
+    bytes[at] = (data_start - parameter_block + 3) as u8; // claims 3 blocks past the data start
+    let file = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap();
+    assert!(warned(&file, &format!("both start the data at block {data_start}")), "{:?}", file.warnings);
+    assert_same_take(&take, &file.take, 1e-9, "r11 overstated block count");
+    // With POINT:DATA_START elsewhere inside the claim, the two no longer agree: an error.
+    set_int_parameter(&mut bytes, "POINT", "DATA_START", data_start as i16 + 1);
+    let err = c3d::read_bytes(&bytes, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("does not fit"), "{err}");
+}
+
 /// Issue 11, defect 3: a parameter section with no groups, or none at all, and a header
 /// that describes the file: read from the header, labels Point1..., mm, with warnings.
 #[test]

@@ -220,6 +220,24 @@ fn resolve_layout(
         }
     };
     let data_start = match count(ps, "POINT", "DATA_START") {
+        // Both say a block the parameter section's block count claims, past its first
+        // block: the count is what is wrong (c3d.org's MACsample says 8 blocks from block 2
+        // and its data starts at block 8).
+        Some(b)
+            if b as usize > header.parameter_block as usize
+                && (b as usize) < params_end
+                && b == header.data_start as u32 =>
+        {
+            w.push(
+                2,
+                format!(
+                    "the parameter section says it runs to block {}, but the header and POINT:DATA_START both \
+                     start the data at block {b}; using block {b}",
+                    params_end - 1
+                ),
+            );
+            b as usize
+        }
         Some(b) if b > 0 && (b as usize) < params_end => {
             // Into the header or the parameters: the header's word may still be right.
             let by_header = header.data_start as usize;
