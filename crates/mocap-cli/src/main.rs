@@ -98,7 +98,7 @@ enum Command {
 /// Overrides for what the input file declares.
 #[derive(Args, Debug, Clone, Copy)]
 pub struct InputConventions {
-    /// Length unit the input's coordinates are in, whatever it declares [mm, cm, m, in].
+    /// Length unit the input's coordinates are in, whatever it declares [mm, cm, m, in, acclaim].
     #[arg(long, value_name = "UNIT")]
     pub units: Option<LengthUnit>,
     /// Axis that points up in the input, whatever it declares [x, y, z].
@@ -134,7 +134,7 @@ struct ConvertArgs {
     skeleton: Option<PathBuf>,
     #[command(flatten)]
     input_conventions: InputConventions,
-    /// Length unit to write [mm, cm, m, in] (default: the input's).
+    /// Length unit to write [mm, cm, m, in, acclaim] (default: the input's).
     #[arg(long, value_name = "UNIT")]
     to_units: Option<LengthUnit>,
     /// Up axis to write [x, y, z] (default: the input's, or the output format's own).

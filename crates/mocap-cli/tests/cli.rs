@@ -214,6 +214,47 @@ fn r11_error_messages_name_what_the_user_gave_once() {
     }
 }
 
+/// Issue 11: Acclaim units. An ASF that says `length 0.45` is read in them, `--units
+/// acclaim` is accepted (and named when a unit is not known), and a BVH given in them has
+/// its lengths scaled by 0.0254/0.45 m.
+#[test]
+fn r11_acclaim_units() {
+    let tmp = tempfile::tempdir().unwrap();
+    let asf = tmp.path().join("subject.asf");
+    std::fs::write(
+        &asf,
+        ":version 1.10\n:units\n  mass 1.0\n  length 0.45\n  angle deg\n:root\n  order TX TY TZ RX RY RZ\n  \
+         axis XYZ\n  position 0 0 0\n  orientation 0 0 0\n:bonedata\n  begin\n    id 1\n    name up\n    \
+         direction 0 1 0\n    length 10\n    axis 0 0 0 XYZ\n    dof rx\n  end\n:hierarchy\n  begin\n    root up\n  end\n",
+    )
+    .unwrap();
+    let info = |args: &[&str]| -> serde_json::Value {
+        let out = mocap(&[&["info", "--json", "-q"], args].concat());
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    assert_eq!(info(&[asf.to_str().unwrap()])["read_as"]["unit"], "acclaim");
+
+    // The ASF as BVH (centimetres): the bone's 10 units are 56.44 cm. Read back in acclaim
+    // units, those 56.44 units are 318.6 cm.
+    let bvh = tmp.path().join("subject.bvh");
+    let out = mocap(&["convert", "-q", asf.to_str().unwrap(), bvh.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&bvh).unwrap();
+    assert!(text.contains(" 56.44444"), "{text}");
+    let v = info(&["--units", "acclaim", bvh.to_str().unwrap()]);
+    assert_eq!(v["read_as"]["unit"], "acclaim");
+    let back = tmp.path().join("back.bvh");
+    let out = mocap(&["convert", "-q", "--units", "acclaim", bvh.to_str().unwrap(), back.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&back).unwrap();
+    assert!(text.contains(" 318.59"), "56.444444 acclaim units are 318.5975 cm: {text}");
+
+    let out = mocap(&["info", "--units", "furlong", bvh.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("use mm, cm, m, in or acclaim"));
+}
+
 #[test]
 fn units_and_up_overrides_apply() {
     let Some(dir) = shared("c3d") else { return };

@@ -18,6 +18,10 @@ pub enum LengthUnit {
     Metre,
     /// Inches (some Motion Analysis and animation files).
     Inch,
+    /// Acclaim units: inches over the `:units length 0.45` that CMU and HDM05 ASF files
+    /// declare, so 1 unit = 0.0254 / 0.45 m (5.644 cm). CMU's ASF/AMC files and the BVH
+    /// conversions made from them (cgspeed's "3dsMax" and "MotionBuilder" releases) use it.
+    Acclaim,
 }
 
 impl LengthUnit {
@@ -28,20 +32,22 @@ impl LengthUnit {
             LengthUnit::Centimetre => 0.01,
             LengthUnit::Metre => 1.0,
             LengthUnit::Inch => 0.0254,
+            LengthUnit::Acclaim => 0.0254 / 0.45,
         }
     }
 
-    /// The short symbol files use (`mm`, `cm`, `m`, `in`).
+    /// The short symbol files use (`mm`, `cm`, `m`, `in`; `acclaim` has none, so its name).
     pub fn symbol(self) -> &'static str {
         match self {
             LengthUnit::Millimetre => "mm",
             LengthUnit::Centimetre => "cm",
             LengthUnit::Metre => "m",
             LengthUnit::Inch => "in",
+            LengthUnit::Acclaim => "acclaim",
         }
     }
 
-    /// Parses a unit as files spell it (`mm`, `millimeters`, `M`, `inches`...).
+    /// Parses a unit as files spell it (`mm`, `millimeters`, `M`, `inches`, `acclaim`...).
     /// Returns `None` for anything else, so callers can warn and pick a default.
     pub fn parse_lenient(text: &str) -> Option<LengthUnit> {
         match text.trim().to_ascii_lowercase().as_str() {
@@ -49,6 +55,7 @@ impl LengthUnit {
             "cm" | "centimeter" | "centimeters" | "centimetre" | "centimetres" => Some(LengthUnit::Centimetre),
             "m" | "meter" | "meters" | "metre" | "metres" => Some(LengthUnit::Metre),
             "in" | "inch" | "inches" => Some(LengthUnit::Inch),
+            "acclaim" => Some(LengthUnit::Acclaim),
             _ => None,
         }
     }
@@ -63,7 +70,7 @@ impl fmt::Display for LengthUnit {
 impl FromStr for LengthUnit {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        LengthUnit::parse_lenient(s).ok_or_else(|| format!("unknown length unit `{s}` (use mm, cm, m or in)"))
+        LengthUnit::parse_lenient(s).ok_or_else(|| format!("unknown length unit `{s}` (use mm, cm, m, in or acclaim)"))
     }
 }
 
@@ -182,6 +189,10 @@ mod tests {
         assert_eq!(LengthUnit::parse_lenient(" MM "), Some(LengthUnit::Millimetre));
         assert_eq!(LengthUnit::parse_lenient("meters"), Some(LengthUnit::Metre));
         assert_eq!(LengthUnit::parse_lenient("furlong"), None);
+        assert_eq!(LengthUnit::parse_lenient("Acclaim"), Some(LengthUnit::Acclaim));
+        assert_eq!("acclaim".parse::<LengthUnit>().map(LengthUnit::symbol), Ok("acclaim"));
+        // CMU's ASF files say `length 0.45`: one unit is an inch over 0.45.
+        assert!((LengthUnit::Acclaim.metres() * 0.45 - 0.0254).abs() < 1e-15);
         let c = Conventions { unit: LengthUnit::Millimetre, up: UpAxis::Y };
         let p = c.to_internal(Vec3::new(1000.0, 2000.0, 0.0));
         assert!((p - Vec3::new(1.0, 0.0, 2.0)).length() < 1e-6);

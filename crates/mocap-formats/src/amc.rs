@@ -15,8 +15,9 @@
 //! AMC values unless the AMC says `:DEGREES` or `:RADIANS`. Acclaim files are Y up; the
 //! conversion to Z up is the same change of basis as for BVH (see [`crate::bvh`]).
 //! AMC files store no frame rate: 120 Hz (the CMU and HDM05 rate) is assumed, with a warning.
-//! [`SkeletalFile::source`](crate::SkeletalFile::source) says inches (the Acclaim base unit;
-//! the `length` scale has no [`LengthUnit`]) unless a unit was given.
+//! [`SkeletalFile::source`](crate::SkeletalFile::source) says [`LengthUnit::Acclaim`] for
+//! `length 0.45`, and inches (the Acclaim base unit) for any other scale, unless a unit was
+//! given.
 //!
 //! # The maths, and how it maps onto joints
 //! Each bone has an `axis` rotation C (Euler angles applied in the order its letters say,
@@ -325,8 +326,11 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
             children[p].push(k);
         }
     }
+    // `length 0.45` (CMU, HDM05) is the Acclaim unit; another scale is inches over it.
+    let acclaim = (length_unit - 0.45).abs() < 1e-9;
     let scale = match options.unit {
         Some(u) => u.metres(),
+        None if acclaim => LengthUnit::Acclaim.metres(),
         None => LengthUnit::Inch.metres() / length_unit,
     };
     let up = options.up.unwrap_or(UpAxis::Y);
@@ -355,7 +359,7 @@ fn parse_asf(b: &[u8], options: &ReadOptions) -> Result<Asf, Error> {
     if bones.iter().any(|bone| bone.dofs.contains(&Dof::L)) {
         warnings.push(None, "length (`l`) dofs are not supported; their values are ignored");
     }
-    let unit = options.unit.unwrap_or(LengthUnit::Inch);
+    let unit = options.unit.unwrap_or(if acclaim { LengthUnit::Acclaim } else { LengthUnit::Inch });
     Ok(Asf {
         scale,
         radians,
@@ -565,6 +569,28 @@ mod tests {
         let amc = "1\nroot 0 0 0 0 0 0\nup 1\ntip 0 0\n";
         let e = read_amc(ASF.as_bytes(), amc.as_bytes(), &ReadOptions::default()).unwrap_err().to_string();
         assert!(e.contains("line 3: bone `up` has 1 values for its 2 dofs"), "{e}");
+    }
+
+    /// Issue 11: `length 0.45` is the Acclaim unit and says so; another scale is inches
+    /// over it; `--units` wins over both.
+    #[test]
+    fn r11_length_045_is_the_acclaim_unit() {
+        let end = |f: &SkeletalFile| f.skeleton.joints[2].end_site.unwrap().x as f64;
+        let f = read_asf(ASF.as_bytes(), &ReadOptions::default()).unwrap();
+        assert_eq!(f.source.unit, LengthUnit::Acclaim);
+        assert!((end(&f) - LengthUnit::Acclaim.metres()).abs() < 1e-7, "{}", end(&f));
+        let inches = ASF.replace("length 0.45", "length 1.0");
+        let f = read_asf(inches.as_bytes(), &ReadOptions::default()).unwrap();
+        assert_eq!(f.source.unit, LengthUnit::Inch);
+        assert!((end(&f) - 0.0254).abs() < 1e-7, "{}", end(&f));
+        let halves = ASF.replace("length 0.45", "length 0.5");
+        let f = read_asf(halves.as_bytes(), &ReadOptions::default()).unwrap();
+        assert_eq!(f.source.unit, LengthUnit::Inch);
+        assert!((end(&f) - 0.0508).abs() < 1e-7, "{}", end(&f));
+        let metres = ReadOptions { unit: Some(LengthUnit::Metre), up: None };
+        let f = read_asf(ASF.as_bytes(), &metres).unwrap();
+        assert_eq!(f.source.unit, LengthUnit::Metre);
+        assert!((end(&f) - 1.0).abs() < 1e-7, "{}", end(&f));
     }
 
     #[test]

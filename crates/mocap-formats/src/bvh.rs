@@ -21,7 +21,11 @@
 //! [`ReadOptions::unit`] when given; otherwise it is guessed from the rest-pose height `h`
 //! (the extent of joint and end-site rest positions along the up axis): `h` in (0.3, 3] is
 //! metres, (30, 300] centimetres, (300, 3000] millimetres, anything else centimetres with
-//! a warning that the height is implausible. A guessed unit is always reported as a warning.
+//! a warning that the height is implausible. CMU's skeleton (joints `LHipJoint` and
+//! `RHipJoint`, as cgspeed's "3dsMax" and "MotionBuilder" conversions of the CMU library
+//! name them) with `h` in [15, 45] is in Acclaim units ([`LengthUnit::Acclaim`], 1 unit =
+//! 0.0254/0.45 m: a person of 0.85 to 2.54 m, where centimetres would make a doll). A
+//! guessed unit is always reported as a warning.
 //!
 //! Conversion into metres, Z up, is a change of basis by the proper rotation R that takes
 //! the file's axes to ours, applied to everything: every OFFSET, end site and translation
@@ -68,7 +72,7 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
     let unit = match options.unit {
         Some(unit) => unit,
         None => {
-            let (unit, message) = guess_unit(rest_height(&joints, up));
+            let (unit, message) = guess_unit(rest_height(&joints, up), cmu_style(&joints));
             warnings.push(None, message);
             unit
         }
@@ -857,8 +861,32 @@ fn rest_height(joints: &[FileJoint], up: UpAxis) -> f64 {
     hi - lo
 }
 
-/// The unit a rest-pose height suggests, and the warning that says so.
-fn guess_unit(h: f64) -> (LengthUnit, String) {
+/// Whether a skeleton is CMU's Acclaim skeleton as its BVH conversions name it: hip
+/// joints `LHipJoint` and `RHipJoint` (CMU's ASF bones `lhipjoint`, `rhipjoint`, kept by
+/// cgspeed's "3dsMax" and "MotionBuilder" conversions; no other common skeleton has them).
+fn cmu_style(joints: &[FileJoint]) -> bool {
+    let has = |name: &str| joints.iter().any(|j| j.name.trim().eq_ignore_ascii_case(name));
+    has("lhipjoint") && has("rhipjoint")
+}
+
+/// Rest-pose heights, in file units, of a person in Acclaim units (0.85 m to 2.54 m): as
+/// centimetres they would be a doll of 15 to 45 cm.
+const ACCLAIM_HEIGHTS: std::ops::RangeInclusive<f64> = 15.0..=45.0;
+
+/// The unit a rest-pose height suggests (and, for a CMU-style skeleton, its names), and the
+/// warning that says so.
+fn guess_unit(h: f64, cmu_style: bool) -> (LengthUnit, String) {
+    if cmu_style && ACCLAIM_HEIGHTS.contains(&h) {
+        let metres = h * LengthUnit::Acclaim.metres();
+        return (
+            LengthUnit::Acclaim,
+            format!(
+                "BVH declares no unit: guessed acclaim (1 unit = 0.0254/0.45 m) from the CMU skeleton (LHipJoint, \
+                 RHipJoint) and its rest-pose height of {h:.4} units ({metres:.2} m; {h:.1} cm would be a doll); \
+                 give --units if that is wrong"
+            ),
+        );
+    }
     let unit = match h {
         h if h > 0.3 && h <= 3.0 => Some(LengthUnit::Metre),
         h if h > 30.0 && h <= 300.0 => Some(LengthUnit::Centimetre),
@@ -996,6 +1024,58 @@ mod tests {
         for bad in ["", "-", ".", "1e", "1e+", "1.2.3", "nan", "inf", "1x", "--1"] {
             assert_eq!(number(bad.as_bytes()), None, "{bad}");
         }
+    }
+
+    /// A standing skeleton `height` units tall: legs down from the hips under `hip`-named
+    /// joints, a spine up to the head.
+    fn standing(hip: [&str; 2], height: f64) -> String {
+        let (down, up) = (height * 0.5, height * 0.5);
+        let leg = |name: &str, x: f64| {
+            format!(
+                "\tJOINT {name}\n\t{{\n\t\tOFFSET 0 0 0\n\t\tCHANNELS 3 Zrotation Yrotation Xrotation\n\
+                 \t\tJOINT {name}Knee\n\t\t{{\n\t\t\tOFFSET {x} {} 0\n\t\t\tCHANNELS 3 Zrotation Yrotation Xrotation\n\
+                 \t\t\tEnd Site\n\t\t\t{{\n\t\t\t\tOFFSET 0 {} 0\n\t\t\t}}\n\t\t}}\n\t}}\n",
+                -down / 2.0,
+                -down / 2.0
+            )
+        };
+        format!(
+            "HIERARCHY\nROOT Hips\n{{\n\tOFFSET 0 0 0\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n\
+             {}{}\tJOINT Neck\n\t{{\n\t\tOFFSET 0 {up} 0\n\t\tCHANNELS 3 Zrotation Yrotation Xrotation\n\
+             \t\tEnd Site\n\t\t{{\n\t\t\tOFFSET 0 0 0\n\t\t}}\n\t}}\n}}\n\
+             MOTION\nFrames: 1\nFrame Time: 0.008333\n0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0\n",
+            leg(hip[0], 1.0),
+            leg(hip[1], -1.0)
+        )
+    }
+
+    /// Issue 11: CMU's skeleton 30 units tall is in Acclaim units (a guess, warned); the
+    /// same skeleton in centimetres, or another skeleton 30 units tall, is not.
+    #[test]
+    fn r11_a_cmu_skeleton_of_acclaim_size_is_read_in_acclaim_units() {
+        let read = |text: &str| read_bytes(text.as_bytes(), &ReadOptions::default()).unwrap();
+        let cmu = read(&standing(["LHipJoint", "RHipJoint"], 30.0));
+        assert_eq!(cmu.source.unit, LengthUnit::Acclaim);
+        let guess = cmu.warnings.iter().find(|w| w.message.contains("guessed acclaim")).expect("a warning");
+        assert!(guess.message.contains("30.0000 units (1.69 m"), "{}", guess.message);
+        // 15 units up to the neck, 7.5 down to each knee: 0.0254/0.45 m each.
+        let expect = (15.0 * LengthUnit::Acclaim.metres()) as f32;
+        let neck = cmu.skeleton.index("Neck").unwrap();
+        assert!((cmu.skeleton.joints[neck].offset.z - expect).abs() < 1e-6);
+        let knee = cmu.skeleton.index("LHipJointKnee").unwrap();
+        assert!((cmu.skeleton.joints[knee].offset.z + expect / 2.0).abs() < 1e-6);
+
+        let centimetres = read(&standing(["LHipJoint", "RHipJoint"], 169.0));
+        assert_eq!(centimetres.source.unit, LengthUnit::Centimetre);
+        let other = read(&standing(["LeftUpLeg", "RightUpLeg"], 30.0));
+        assert_eq!(other.source.unit, LengthUnit::Centimetre);
+        assert!(other.warnings.iter().all(|w| !w.message.contains("acclaim")), "{:?}", other.warnings);
+        let giant = read(&standing(["LHipJoint", "RHipJoint"], 60.0));
+        assert_eq!(giant.source.unit, LengthUnit::Centimetre);
+        let given = ReadOptions { unit: Some(LengthUnit::Centimetre), up: None };
+        let f = read_bytes(standing(["LHipJoint", "RHipJoint"], 30.0).as_bytes(), &given).unwrap();
+        assert_eq!(f.source.unit, LengthUnit::Centimetre);
+        assert!(f.warnings.is_empty(), "{:?}", f.warnings);
     }
 
     const SMALL: &str = "HIERARCHY\r\nROOT Hips\r\n{\r\n\tOFFSET 0 90 0\r\n\tCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\r\n\

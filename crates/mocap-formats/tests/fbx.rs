@@ -119,9 +119,12 @@ fn other_units_and_axes_round_trip() {
         &ReadOptions::default(),
     )
     .unwrap();
-    for (unit, up) in
-        [(LengthUnit::Metre, UpAxis::Z), (LengthUnit::Millimetre, UpAxis::X), (LengthUnit::Inch, UpAxis::Y)]
-    {
+    for (unit, up) in [
+        (LengthUnit::Metre, UpAxis::Z),
+        (LengthUnit::Millimetre, UpAxis::X),
+        (LengthUnit::Inch, UpAxis::Y),
+        (LengthUnit::Acclaim, UpAxis::Y),
+    ] {
         let bytes = write_fbx(
             &src.skeleton,
             &src.motion,

@@ -182,11 +182,15 @@ fn ufbx_error(e: &ufbx::Error) -> Error {
 
 /// The unit a file's `UnitScaleFactor` names, or centimetres (FBX's default) with a warning.
 fn file_unit(unit_meters: f64, warnings: &mut Warnings) -> LengthUnit {
-    let units = [LengthUnit::Millimetre, LengthUnit::Centimetre, LengthUnit::Metre, LengthUnit::Inch];
+    let units =
+        [LengthUnit::Millimetre, LengthUnit::Centimetre, LengthUnit::Metre, LengthUnit::Inch, LengthUnit::Acclaim];
     match units.into_iter().find(|u| (u.metres() - unit_meters).abs() <= 1e-6 * u.metres()) {
         Some(u) => u,
         None => {
-            warnings.push(None, format!("the file's unit is {unit_meters} m, not mm, cm, m or in: reported as cm"));
+            warnings.push(
+                None,
+                format!("the file's unit is {unit_meters} m, not mm, cm, m, in or acclaim: reported as cm"),
+            );
             LengthUnit::Centimetre
         }
     }
