@@ -5,9 +5,8 @@
 //! a machine without system fonts. Each PNG is drawn to a temporary file and renamed into
 //! place.
 
-use crate::cmd::eval::Row;
 use anyhow::Context;
-use mocap_solver::eval::{GridCell, Sweep};
+use mocap_solver::eval::{GridCell, Row, Sweep};
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 use std::path::Path;
@@ -214,7 +213,8 @@ pub fn solve_picture(
                 let area = &panels[axis * picks.len() + k];
                 let world = motion.world_positions(skeleton, f);
                 let centre = world[0];
-                let horizontal = |p: mocap_core::Vec3| f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y });
+                let horizontal =
+                    |p: mocap_core::Vec3| f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y });
                 let mut chart = ChartBuilder::on(area)
                     .caption(format!("frame {f}, {view}"), ("sans-serif", 16))
                     .margin(8)
@@ -223,12 +223,14 @@ pub fn solve_picture(
                 let markers = (0..n).filter(|&m| take.valid[f * n + m]).map(|m| take.positions[f * n + m]);
                 chart
                     .draw_series(
-                        markers.map(|p| Circle::new((horizontal(p), f64::from(p.z)), 3, RGBColor(120, 120, 120).filled())),
+                        markers
+                            .map(|p| Circle::new((horizontal(p), f64::from(p.z)), 3, RGBColor(120, 120, 120).filled())),
                     )
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
                 let bones = skeleton.joints.iter().enumerate().filter_map(|(i, j)| j.parent.map(|p| (i, p)));
                 for (i, p) in bones {
-                    let line = [(horizontal(world[p]), f64::from(world[p].z)), (horizontal(world[i]), f64::from(world[i].z))];
+                    let line =
+                        [(horizontal(world[p]), f64::from(world[p].z)), (horizontal(world[i]), f64::from(world[i].z))];
                     chart
                         .draw_series(LineSeries::new(line, COLOURS[0].stroke_width(3)))
                         .map_err(|e| anyhow::anyhow!("{e}"))?;

@@ -299,7 +299,10 @@ fn fit_frame_count(motion: &mut Motion, frames: usize) {
         motion.translations.truncate(frames * j);
     }
     for _ in have..frames {
-        let (r, t) = (motion.rotations[(have - 1) * j..have * j].to_vec(), motion.translations[(have - 1) * j..have * j].to_vec());
+        let (r, t) = (
+            motion.rotations[(have - 1) * j..have * j].to_vec(),
+            motion.translations[(have - 1) * j..have * j].to_vec(),
+        );
         motion.rotations.extend(r);
         motion.translations.extend(t);
     }

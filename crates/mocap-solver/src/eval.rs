@@ -25,9 +25,9 @@ use crate::data::{TakeSet, global_joints, skin_markers};
 use crate::inference::ModelError;
 use crate::metrics::{artefact_share, bone_length_std_mm, jitter, joe_deg, jpe_mm, mpe_mm};
 use crate::normalise::{Normalisation, RegistrationStrategy};
-use crate::solver::{MocapSolverModel, SolverStage, SolverTraining, train_mocap_solver};
 use crate::outliers::OutlierStrategy;
 use crate::smoothing::SavitzkyGolay;
+use crate::solver::{MocapSolverModel, SolverStage, SolverTraining, train_mocap_solver};
 use crate::training::Progress;
 use mocap_core::{Quat, Vec3};
 use mocap_synth::corruption::{CleanMarkers, CorruptionConfig, Corruptor, neighbours_from_rest};
@@ -249,6 +249,22 @@ pub struct Metrics {
     /// Per frame: the mean joint error, mm (for histograms).
     #[serde(skip)]
     pub frame_jpe_mm: Vec<f32>,
+}
+
+/// One evaluated (solver, protocol, setting) row of a report.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Row {
+    /// The solver's name.
+    pub solver: String,
+    /// What the solver received besides the raw markers ([`Solver::inputs`]).
+    pub inputs: &'static str,
+    /// The protocol's name, or `sweep`.
+    pub protocol: &'static str,
+    /// The swept value, for sweeps.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub value: Option<f32>,
+    /// Its metrics.
+    pub metrics: Metrics,
 }
 
 /// Settings of one evaluation.

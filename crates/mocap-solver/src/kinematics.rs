@@ -167,12 +167,18 @@ mod tests {
         let q = [Quat::from_rotation_z(0.7), Quat::from_rotation_x(-0.4), Quat::from_rotation_y(1.1)];
         let offsets = [Vec3::ZERO, Vec3::new(0.0, 0.0, 0.5), Vec3::new(0.3, 0.0, 0.0)];
         let root = Vec3::new(1.0, 2.0, 0.9);
-        let local = Tensor::<1>::from_floats(q.iter().flat_map(|q| q.to_array()).collect::<Vec<_>>().as_slice(), &device)
-            .reshape([1, 3, 4]);
-        let off = Tensor::<1>::from_floats(offsets.iter().flat_map(|o| o.to_array()).collect::<Vec<_>>().as_slice(), &device)
-            .reshape([1, 3, 3]);
-        let (rot, pos) =
-            forward_kinematics(local, Tensor::<1>::from_floats(root.to_array(), &device).reshape([1, 3]), off, &parents);
+        let local =
+            Tensor::<1>::from_floats(q.iter().flat_map(|q| q.to_array()).collect::<Vec<_>>().as_slice(), &device)
+                .reshape([1, 3, 4]);
+        let off =
+            Tensor::<1>::from_floats(offsets.iter().flat_map(|o| o.to_array()).collect::<Vec<_>>().as_slice(), &device)
+                .reshape([1, 3, 3]);
+        let (rot, pos) = forward_kinematics(
+            local,
+            Tensor::<1>::from_floats(root.to_array(), &device).reshape([1, 3]),
+            off,
+            &parents,
+        );
         let pos = values(pos);
         let (mut g, mut p) = (vec![q[0]], vec![root]);
         for k in 1..3 {

@@ -134,11 +134,7 @@ fn neighbourhood_mask(input: &Channels, output: &Channels, radius: usize) -> (Ve
     let (ins, outs) = (input.owners(), output.owners());
     let mask: Vec<f32> =
         outs.iter().flat_map(|&o| ins.iter().map(move |&i| if d[o][i] <= radius { 1.0 } else { 0.0 })).collect();
-    let widest = outs
-        .iter()
-        .map(|&o| ins.iter().filter(|&&i| d[o][i] <= radius).count())
-        .max()
-        .unwrap_or(1);
+    let widest = outs.iter().map(|&o| ins.iter().filter(|&&i| d[o][i] <= radius).count()).max().unwrap_or(1);
     (mask, widest)
 }
 

@@ -235,13 +235,8 @@ impl Windows {
 /// The skinning layout of a take's marker set (joints and weights are the set's, the same
 /// for every suit).
 pub fn skin_layout(take: &TakeRecord) -> SkinLayout {
-    let slots = take
-        .marker_joints
-        .iter()
-        .map(|j| j.iter().filter(|&&x| x != NO_JOINT).count())
-        .max()
-        .unwrap_or(1)
-        .max(1);
+    let slots =
+        take.marker_joints.iter().map(|j| j.iter().filter(|&&x| x != NO_JOINT).count()).max().unwrap_or(1).max(1);
     let (mut joints, mut weights) = (Vec::new(), Vec::new());
     for (j, w) in take.marker_joints.iter().zip(&take.marker_weights) {
         for k in 0..slots {
@@ -315,7 +310,12 @@ type RegisteredWindow = (std::ops::Range<usize>, RigidTransform, Vec<Vec3>, Vec<
 
 /// Outlier handling of both passes over a take (see the module documentation):
 /// `(first frame, windows)`.
-fn clean_passes(markers: &[Vec3], valid: &[bool], m: usize, normalisation: &Normalisation) -> Vec<(usize, Vec<CleanedSpan>)> {
+fn clean_passes(
+    markers: &[Vec3],
+    valid: &[bool],
+    m: usize,
+    normalisation: &Normalisation,
+) -> Vec<(usize, Vec<CleanedSpan>)> {
     let frames = markers.len() / m;
     let window = normalisation.window;
     let starts: Vec<usize> = if frames > window { vec![0, window / 2] } else { vec![0] };
@@ -345,7 +345,9 @@ fn register_passes(
                 start,
                 local
                     .into_iter()
-                    .map(|w| (w.cleaned.span.frames.clone(), w.local.transform, w.local.markers, w.cleaned.cleaned.valid))
+                    .map(|w| {
+                        (w.cleaned.span.frames.clone(), w.local.transform, w.local.markers, w.cleaned.cleaned.valid)
+                    })
                     .collect(),
             ))
         })
@@ -513,7 +515,12 @@ fn save_networks(nets: &Networks, path: &Path) -> Result<(), ModelError> {
     nets.save_into(&mut store).map_err(|e| ModelError::Weights { path: path.to_owned(), message: e.to_string() })
 }
 
-fn load_networks(card: &SolverCard, mut store: BurnpackStore, path: &Path, device: &Device) -> Result<Networks, ModelError> {
+fn load_networks(
+    card: &SolverCard,
+    mut store: BurnpackStore,
+    path: &Path,
+    device: &Device,
+) -> Result<Networks, ModelError> {
     let mut nets = Networks::new(&card.shape(), &card.sizes, card.direct, device);
     store = store.with_from_adapter(half_precision());
     nets.load_from(&mut store).map_err(|e| ModelError::Weights { path: path.to_owned(), message: e.to_string() })?;
@@ -588,7 +595,10 @@ struct Scale {
 
 impl Scale {
     fn new(s: &Standardiser, device: &Device) -> Scale {
-        Scale { mean: Tensor::from_floats(s.mean.as_slice(), device), std: Tensor::from_floats(s.std.as_slice(), device) }
+        Scale {
+            mean: Tensor::from_floats(s.mean.as_slice(), device),
+            std: Tensor::from_floats(s.std.as_slice(), device),
+        }
     }
 
     /// `[rows, width]` standardised to real values.
@@ -628,8 +638,10 @@ struct Decoder<'a> {
 
 impl<'a> Decoder<'a> {
     fn new(shape: &'a Shape, direct: bool, s: &Standardisers, device: &Device) -> Decoder<'a> {
-        let q: Vec<i64> =
-            (0..shape.joints).flat_map(|j| (0..4).map(move |k| (j, k))).map(|(j, k)| shape.quat_channel(j, k) as i64).collect();
+        let q: Vec<i64> = (0..shape.joints)
+            .flat_map(|j| (0..4).map(move |k| (j, k)))
+            .map(|(j, k)| shape.quat_channel(j, k) as i64)
+            .collect();
         Decoder {
             shape,
             direct,
@@ -767,7 +779,8 @@ fn fit<M: Module>(
             break;
         }
         let lr = config.learning_rate * (config.final_learning_rate / config.learning_rate).powf(done);
-        let batch: Vec<usize> = (0..config.batch_size.min(count)).map(|_| (rng.next() % count as u64) as usize).collect();
+        let batch: Vec<usize> =
+            (0..config.batch_size.min(count)).map(|_| (rng.next() % count as u64) as usize).collect();
         let loss = step_loss(&model, &batch, &mut rng);
         acc += values(loss.clone().detach())[0];
         acc_n += 1;
@@ -865,7 +878,8 @@ pub fn train_mocap_solver(
 
     progress(SolverStage::Windows, None);
     let layout = set.reference_layout();
-    let shape = Shape::new(&set.meta.joint_parents, set.marker_count(), skin_layout(takes[0]).slots, normalisation.window);
+    let shape =
+        Shape::new(&set.meta.joint_parents, set.marker_count(), skin_layout(takes[0]).slots, normalisation.window);
     if set.meta.joint_parents.first() != Some(&None) {
         return Err(ModelError::Incompatible("the rig's first joint must be its root".into()));
     }
@@ -974,7 +988,11 @@ fn train_networks(
                 let f = body * u(0.97, 1.03);
                 skel.extend(w.skeleton[i * skel_w + 3 * b..i * skel_w + 3 * b + 3].iter().map(|v| v * f));
             }
-            conf.extend(w.config[i * conf_w..(i + 1) * conf_w].iter().map(|&v| if v == 0.0 { 0.0 } else { v + u(-0.005, 0.005) }));
+            conf.extend(
+                w.config[i * conf_w..(i + 1) * conf_w]
+                    .iter()
+                    .map(|&v| if v == 0.0 { 0.0 } else { v + u(-0.005, 0.005) }),
+            );
         }
         (skel, conf)
     };
@@ -1002,8 +1020,12 @@ fn train_networks(
                 let real = |v: Tensor<2>| decoder.skeleton.invert(v).reshape([n, j, 3]);
                 let (ry, rx) = (real(y), real(x));
                 let rest = |o: Tensor<3>| rest_positions(o, &shape.parents).reshape([n, skel_w]) * CM;
-                weighted_smooth_l1(ry.clone().reshape([n, skel_w]) * CM, rx.clone().reshape([n, skel_w]) * CM, &joint_weights, BETA)
-                    + weighted_smooth_l1(rest(ry), rest(rx), &joint_weights, BETA)
+                weighted_smooth_l1(
+                    ry.clone().reshape([n, skel_w]) * CM,
+                    rx.clone().reshape([n, skel_w]) * CM,
+                    &joint_weights,
+                    BETA,
+                ) + weighted_smooth_l1(rest(ry), rest(rx), &joint_weights, BETA)
             },
         )?;
         nets.skeleton = model;
@@ -1030,8 +1052,12 @@ fn train_networks(
                 let (ry, rx) = (real(y), real(conf_x));
                 let rest = rest_positions(decoder.skeleton.invert(skel_x).reshape([n, j, 3]), &shape.parents);
                 let markers = |c: Tensor<4>| skin.skin_rest(rest.clone(), c).reshape([n, 3 * m]) * CM;
-                weighted_smooth_l1(ry.clone().reshape([n, conf_w]) * CM, rx.clone().reshape([n, conf_w]) * CM, &config_weights, BETA)
-                    + weighted_smooth_l1(markers(ry), markers(rx), &marker_weights, BETA) * 2.0
+                weighted_smooth_l1(
+                    ry.clone().reshape([n, conf_w]) * CM,
+                    rx.clone().reshape([n, conf_w]) * CM,
+                    &config_weights,
+                    BETA,
+                ) + weighted_smooth_l1(markers(ry), markers(rx), &marker_weights, BETA) * 2.0
             },
         )?;
         nets.config = model;
@@ -1062,7 +1088,12 @@ fn train_networks(
                 let (_, px) = decoder.kinematics_every(&d_x, KINEMATIC_STRIDE);
                 let k = n * t / KINEMATIC_STRIDE;
                 weighted_smooth_l1(y.reshape([n * t, ch]), x.reshape([n * t, ch]), &motion_weights, BETA)
-                    + weighted_smooth_l1(py.reshape([k, skel_w]) * CM, px.detach().reshape([k, skel_w]) * CM, &joint_weights, BETA)
+                    + weighted_smooth_l1(
+                        py.reshape([k, skel_w]) * CM,
+                        px.detach().reshape([k, skel_w]) * CM,
+                        &joint_weights,
+                        BETA,
+                    )
             },
         )?;
         nets.motion = model;
@@ -1190,7 +1221,11 @@ impl MocapSolverModel {
     ///
     /// # Errors
     /// If the shapes do not fit the model.
-    pub fn solve_markers(&self, markers: &[Vec3], valid: &[bool]) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
+    pub fn solve_markers(
+        &self,
+        markers: &[Vec3],
+        valid: &[bool],
+    ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
         let solved = self.solve_frames(markers, valid)?;
         let joints = self
             .card
@@ -1240,7 +1275,8 @@ impl MocapSolverModel {
         };
         let padded = frames.max(t);
         let layout = card.layout();
-        let inputs = RegistrationInputs { layout: &layout, reliability: Some(&self.reliability as &dyn ReliabilityModel) };
+        let inputs =
+            RegistrationInputs { layout: &layout, reliability: Some(&self.reliability as &dyn ReliabilityModel) };
         let mut spans: Vec<(usize, RigidTransform)> = Vec::new();
         let mut features = Vec::new();
         let cleaned = clean_passes(&markers, &valid, m, &card.normalisation);
@@ -1271,11 +1307,8 @@ impl MocapSolverModel {
         let (zs, zc, zm) = (Tensor::cat(zs, 0), Tensor::cat(zc, 0), Tensor::cat(zm, 0));
         let (zs, zc) = if card.aggregate { (median_rows(zs, n), median_rows(zc, n)) } else { (zs, zc) };
         let (skel_std, conf_std) = decoder.static_parts(&self.nets, zs, zc);
-        let (skel_std, conf_std) = if card.aggregate {
-            (skel_std.repeat_dim(0, n), conf_std.repeat_dim(0, n))
-        } else {
-            (skel_std, conf_std)
-        };
+        let (skel_std, conf_std) =
+            if card.aggregate { (skel_std.repeat_dim(0, n), conf_std.repeat_dim(0, n)) } else { (skel_std, conf_std) };
         let d = decoder.decode(&self.nets, skel_std, conf_std, zm);
         let (_, positions) = decoder.kinematics(&d);
         let local = values(d.local.clone());
@@ -1317,8 +1350,7 @@ impl MocapSolverModel {
         let local_rotations: Vec<Quat> =
             rot_acc.iter().take(frames * j).map(|v| Quat::from_vec4(*v).normalize()).collect();
         let root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
-        let mut positions: Vec<Vec3> =
-            (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect();
+        let mut positions: Vec<Vec3> = (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect();
 
         // The take's skeleton and configuration: the aggregated one, or the mean over windows.
         let mean_rows = |v: &[f32], width: usize| -> Vec<f32> {
@@ -1418,14 +1450,19 @@ mod profile {
         let _ = l.backward();
         println!("solver mlp fwd+bwd {:?}", t.elapsed());
         let t = Instant::now();
-        let (zs, zc, zm) = nets.solver.forward(Tensor::random([n, widths.input], burn::tensor::Distribution::Normal(0.0, 1.0), &device));
+        let (zs, zc, zm) = nets.solver.forward(Tensor::random(
+            [n, widths.input],
+            burn::tensor::Distribution::Normal(0.0, 1.0),
+            &device,
+        ));
         let skel = nets.skeleton.decode(zs);
         let motion = nets.motion.decode(zm, skel.clone(), 64);
         let l = motion.mean() + nets.config.decode(zc, skel).mean();
         let _ = l.backward();
         println!("+ decoders fwd+bwd {:?}", t.elapsed());
         let t = Instant::now();
-        let local = Tensor::<3>::random([n * 64, 24, 4], burn::tensor::Distribution::Normal(0.0, 1.0), &device).require_grad();
+        let local =
+            Tensor::<3>::random([n * 64, 24, 4], burn::tensor::Distribution::Normal(0.0, 1.0), &device).require_grad();
         let root = Tensor::<2>::zeros([n * 64, 3], &device);
         let off = Tensor::<3>::random([n * 64, 24, 3], burn::tensor::Distribution::Normal(0.0, 0.1), &device);
         let (rot, pos) = forward_kinematics(local.clone(), root.clone(), off.clone(), &parents);
@@ -1435,7 +1472,8 @@ mod profile {
         let (rot, pos) = forward_kinematics(local, root, off, &parents);
         let t = Instant::now();
         let skin = SkinLayout { slots: 2, joints: (0..82).map(|k| k % 24).collect(), weights: vec![0.5; 82] };
-        let c = Tensor::<4>::random([n * 64, 41, 2, 3], burn::tensor::Distribution::Normal(0.0, 0.1), &device).require_grad();
+        let c = Tensor::<4>::random([n * 64, 41, 2, 3], burn::tensor::Distribution::Normal(0.0, 0.1), &device)
+            .require_grad();
         let m = skin.skin(rot, pos, c);
         let _ = m.mean().backward();
         println!("lbs fwd+bwd {:?}", t.elapsed());

@@ -8,12 +8,12 @@ use clap::{Args, ValueEnum};
 use mocap_solver::baseline::{HoldenModel, HoldenTraining, Stage};
 use mocap_solver::capture::Model;
 use mocap_solver::data::TakeSet;
+use mocap_solver::eval::{AblationSettings, ablations};
 use mocap_solver::eval::{
-    Configuration, EvalSettings, GridCell, GridSettings, HoldenSolver, Metrics, MocapSolverSolver, Protocol, Solver,
-    Sweep, evaluate, grid, test_takes,
+    Configuration, EvalSettings, GridCell, GridSettings, HoldenSolver, Metrics, MocapSolverSolver, Protocol, Row,
+    Solver, Sweep, evaluate, grid, test_takes,
 };
 use mocap_solver::smoothing::SavitzkyGolay;
-use mocap_solver::eval::{AblationSettings, ablations};
 use mocap_solver::solver::{MocapSolverModel, SolverTraining};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -115,19 +115,6 @@ impl SweepChoice {
     }
 }
 
-/// One evaluated (solver, protocol, setting) row.
-#[derive(Serialize)]
-pub struct Row {
-    pub solver: String,
-    /// What the solver received besides the raw markers.
-    pub inputs: &'static str,
-    pub protocol: &'static str,
-    /// The swept value, for sweeps.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub value: Option<f32>,
-    pub metrics: Metrics,
-}
-
 #[derive(Serialize)]
 struct Report<'a> {
     data: &'a Path,
@@ -170,7 +157,9 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
             Model::MocapSolver(m) => solvers.push((name.clone(), Box::new(MocapSolverSolver { model: m }))),
             Model::Holden(h) => {
                 let smoothing = if args.no_smoothing { None } else { h.card.smoothing };
-                for (configuration, what) in [(Configuration::True, "true config"), (Configuration::Mean, "mean config")] {
+                for (configuration, what) in
+                    [(Configuration::True, "true config"), (Configuration::Mean, "mean config")]
+                {
                     let solver = HoldenSolver { model: h, smoothing, configuration };
                     solvers.push((format!("{name}, {what}"), Box::new(solver)));
                 }
@@ -265,7 +254,8 @@ fn run_ablations(
         ProtocolChoice::Paper => Protocol::Paper,
         _ => Protocol::Ours,
     };
-    let settings = AblationSettings { recipe, eval: EvalSettings { corruption: protocol.corruption(), seed: args.seed } };
+    let settings =
+        AblationSettings { recipe, eval: EvalSettings { corruption: protocol.corruption(), seed: args.seed } };
     let scratch = tempfile::tempdir().context("cannot make a scratch folder")?;
     let bar = progress_bar(5000, "permille of rows", quiet);
     let mut row = 0u64;
@@ -293,7 +283,10 @@ fn run_ablations(
         args.ablation_minutes,
         args.grid_takes
     );
-    let _ = writeln!(s, "| variant | train s | JPE mm | JOE deg | MPE mm | frames > 30 mm | bone std mm |\n|---|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "| variant | train s | JPE mm | JOE deg | MPE mm | frames > 30 mm | bone std mm |\n|---|---:|---:|---:|---:|---:|---:|"
+    );
     for r in &rows {
         let m = &r.metrics;
         let _ = writeln!(

@@ -133,7 +133,13 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     if let Some(path) = &args.picture {
-        crate::plot::solve_picture(path, &file.take, &solved.skeleton, &solved.motion, &args.input.display().to_string())?;
+        crate::plot::solve_picture(
+            path,
+            &file.take,
+            &solved.skeleton,
+            &solved.motion,
+            &args.input.display().to_string(),
+        )?;
     }
     if let Some(truth) = &args.truth {
         let e = truth_error(truth, args.truth_skeleton.as_deref(), &solved, &options)?;
@@ -179,8 +185,10 @@ fn truth_error(
     let known = solved.skeleton.joints.iter().filter(|j| truth_skeleton.index(&j.name).is_some()).count();
     if 2 * known < solved.skeleton.joints.len() {
         // An Acclaim (ASF) skeleton: mapped onto body24 as the training data are.
-        let (s, m) = retarget(&truth_skeleton, &truth_motion, &JointMap::acclaim(), &Rig::body24())
-            .with_context(|| format!("{}: its joints are not the solver's and do not map onto body24", path.display()))?;
+        let (s, m) =
+            retarget(&truth_skeleton, &truth_motion, &JointMap::acclaim(), &Rig::body24()).with_context(|| {
+                format!("{}: its joints are not the solver's and do not map onto body24", path.display())
+            })?;
         (truth_skeleton, truth_motion) = (s, m);
     }
     if (truth_motion.frame_rate - solved.motion.frame_rate).abs() > 1e-6 {

@@ -8,9 +8,9 @@ use clap::Args;
 use mocap_solver::baseline::{HoldenTraining, train_holden};
 use mocap_solver::capture::SolverKind;
 use mocap_solver::data::TakeSet;
-use mocap_solver::solver::{SolverTraining, train_mocap_solver};
 use mocap_solver::normalise::RegistrationStrategy;
 use mocap_solver::outliers::OutlierStrategy;
+use mocap_solver::solver::{SolverTraining, train_mocap_solver};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -151,7 +151,10 @@ fn run_mocap_solver(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Res
     bar.finish_and_clear();
     write_model_dir(&args.out, |dir| model.save(dir).map_err(anyhow::Error::from))?;
     if !quiet {
-        eprintln!("trained on {} takes, {} windows ({:.0} s preparing them):", report.takes, report.windows, report.preparation_seconds);
+        eprintln!(
+            "trained on {} takes, {} windows ({:.0} s preparing them):",
+            report.takes, report.windows, report.preparation_seconds
+        );
         for s in &report.stages {
             eprintln!(
                 "  {:<9} {:>6} steps in {:>5.0} s ({:.1} ms/step), final loss {:.4}{}",
