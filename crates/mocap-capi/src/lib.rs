@@ -517,7 +517,9 @@ pub unsafe extern "C" fn mocap_take_save(take: *const MocapTake, path: *const c_
                 format!("{}: takes are saved as .c3d or .trc", path.display()),
             ));
         }
-        mocap_formats::write_markers(take, &path, &WriteOptions::default()).map_err(|e| format_failure(&path, e))
+        mocap_formats::write_markers(take, &path, &WriteOptions::default())
+            .map(|_warnings| ())
+            .map_err(|e| format_failure(&path, e))
     })
 }
 
@@ -923,7 +925,9 @@ pub unsafe extern "C" fn mocap_result_save(result: *const MocapResult, path: *co
                 let scene = Scene { skeleton: Some((&r.skeleton, &r.motion)), markers };
                 mocap_formats::write(&scene, &path, &options)
             }
-            Some(Format::C3d | Format::Trc) => mocap_formats::write_markers(&r.clean_markers, &path, &options),
+            Some(Format::C3d | Format::Trc) => {
+                mocap_formats::write_markers(&r.clean_markers, &path, &options).map(|_warnings| ())
+            }
             _ => {
                 return Err(Failure::new(
                     MocapStatus::InvalidArgument,
