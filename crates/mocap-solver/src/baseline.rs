@@ -17,7 +17,8 @@ use crate::data::{
     Examples, TakeSet, clean_takes, holden_examples, holden_features, reliability_examples, rest_markers,
 };
 use crate::inference::{
-    HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise, score_reliability,
+    Aligned, HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise,
+    score_reliability,
 };
 use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, clean_take, register_take};
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
@@ -82,11 +83,6 @@ pub struct HoldenModel {
     /// F_MR (for R2).
     pub reliability: Option<ReliabilityNet>,
 }
-
-/// Bytes at an address aligned for any tensor element: burnpack reads f32 tensors in place,
-/// and `include_bytes!` alone only guarantees byte alignment.
-#[repr(C, align(64))]
-struct Aligned<B: ?Sized>(B);
 
 static HOLDEN_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/holden/holden.bpk"));
 static RELIABILITY_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/holden/reliability.bpk"));

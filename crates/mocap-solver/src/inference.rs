@@ -17,6 +17,11 @@ use burn::tensor::activation::sigmoid;
 use mocap_core::{Quat, Vec3};
 use std::path::{Path, PathBuf};
 
+/// Bytes at an address aligned for any tensor element: burnpack reads f32 tensors in place,
+/// and `include_bytes!` alone only guarantees byte alignment (for the embedded models).
+#[repr(C, align(64))]
+pub(crate) struct Aligned<B: ?Sized>(pub(crate) B);
+
 /// What is saved beside the weights.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct SavedNetwork {

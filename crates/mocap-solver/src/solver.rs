@@ -32,7 +32,7 @@ blended where they overlap with triangular weights (rotations by normalised weig
 use crate::capture::skin;
 use crate::data::{TakeSet, global_joints, reliability_examples};
 use crate::encoders::{ConfigAe, Hierarchy, MotionAe, NetworkSizes, SkeletonAe, SolverNet, SolverWidths};
-use crate::inference::{ModelError, Network, ReliabilityNet};
+use crate::inference::{Aligned, ModelError, Network, ReliabilityNet};
 use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
 use crate::model::{Standardiser, values};
 use crate::normalise::{CleanedSpan, Normalisation, RegistrationInputs, clean_take, register_take};
@@ -499,10 +499,6 @@ pub struct MocapSolverModel {
     device: Device,
 }
 
-/// Bytes at an address aligned for any tensor element (burnpack reads in place).
-#[repr(C, align(64))]
-struct Aligned<B: ?Sized>(B);
-
 static NETWORK_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/mocap_solver/networks.bpk"));
 static RELIABILITY_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/mocap_solver/reliability.bpk"));
 
@@ -671,6 +667,13 @@ impl<'a> Decoder<'a> {
         } else {
             nets.motion.decode(motion, skeleton_std.clone(), s.window).swap_dims(1, 2)
         };
+        self.real(skeleton_std, config_std, motion_std)
+    }
+
+    /// Real-valued skeleton, configuration and motion from standardised ones.
+    fn real(&self, skeleton_std: Tensor<2>, config_std: Tensor<2>, motion_std: Tensor<3>) -> Decoded {
+        let s = self.shape;
+        let [b, _] = skeleton_std.dims();
         let offsets = self.skeleton.invert(skeleton_std.clone()).reshape([b, s.joints, 3]);
         let config = self.config.invert(config_std.clone()).reshape([b, s.markers, s.slots, 3]);
         let real = self.motion.invert(motion_std.clone().reshape([b * s.window, s.channels]));
@@ -1081,9 +1084,11 @@ fn train_networks(
                     x = x.flip([1]);
                 }
                 let skel = rows(&skel_std, skel_w, batch, &device);
+                // The motion stage has no configuration: zeros of its width.
+                let conf_none = Tensor::<2>::zeros([n, conf_w], &device);
                 let y = ae.decode(ae.encode(x.clone().swap_dims(1, 2)), skel.clone(), t).swap_dims(1, 2);
-                let d_y = decoder_motion(&decoder, y.clone(), skel.clone(), n);
-                let d_x = decoder_motion(&decoder, x.clone(), skel, n);
+                let d_y = decoder.real(skel.clone(), conf_none.clone(), y.clone());
+                let d_x = decoder.real(skel, conf_none, x.clone());
                 let (_, py) = decoder.kinematics_every(&d_y, KINEMATIC_STRIDE);
                 let (_, px) = decoder.kinematics_every(&d_x, KINEMATIC_STRIDE);
                 let k = n * t / KINEMATIC_STRIDE;
@@ -1173,21 +1178,6 @@ fn every_frame(x: Tensor<3>, window: usize, stride: usize) -> Tensor<3> {
 /// kinematics and skinning are most of a training step's small tensor operations, and
 /// neighbouring frames add little (the motion term covers every frame).
 const KINEMATIC_STRIDE: usize = 4;
-
-/// A decoded view of a standardised motion window with a standardised skeleton.
-fn decoder_motion(decoder: &Decoder, motion_std: Tensor<3>, skeleton_std: Tensor<2>, n: usize) -> Decoded {
-    let s = decoder.shape;
-    let real = decoder.motion.invert(motion_std.clone().reshape([n * s.window, s.channels]));
-    Decoded {
-        offsets: decoder.skeleton.invert(skeleton_std.clone()).reshape([n, s.joints, 3]),
-        skeleton_std,
-        config_std: Tensor::zeros([n, 1], &motion_std.device()),
-        config: Tensor::zeros([n, 1, 1, 1], &motion_std.device()),
-        local: real.clone().select(1, decoder.quat_index.clone()).reshape([n * s.window, s.joints, 4]),
-        root: real.select(1, decoder.root_index.clone()),
-        motion_std,
-    }
-}
 
 fn skin_layout_of(set: &TakeSet, shape: &Shape) -> SkinLayout {
     set.takes.first().map(skin_layout).unwrap_or(SkinLayout { slots: shape.slots, joints: vec![], weights: vec![] })
