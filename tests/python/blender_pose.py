@@ -14,7 +14,8 @@ Output:
      "key_count": distinct key times over all curves of the action,
      "key_times": {"i": the i-th key time, in Blender frames},
      "frame_map": {"i": the Blender frame sampled for our frame i},
-     "frames": {"i": {"bone": [x, y, z]}}}
+     "frames": {"i": {"bone": [x, y, z]}},
+     "rest": {"bone": {"head": [x, y, z], "length": metres, "children": n}} (armatures)}
 
 Our frame i is sampled where Blender put its i-th key (key_times[i]; frame_range[0] + i
 when there are fewer keys): importers convert seconds to frames with their own arithmetic
@@ -129,7 +130,18 @@ def main():
         "key_times": {},
         "frame_map": {},
         "frames": {},
+        "rest": {},
     }
+    if kind == "armature":
+        # The rest pose as the importer built it: where each bone starts and how long it
+        # is (leaf bones' lengths come from end sites where the file has them).
+        scale = arm.matrix_world.to_scale()[0]
+        for b in arm.data.bones:
+            out["rest"][b.name] = {
+                "head": list(arm.matrix_world @ b.head_local),
+                "length": b.length * scale,
+                "children": len(b.children),
+            }
     for i in frames:
         f = keys[i] if i < len(keys) else first + i
         out["frame_map"][str(i)] = f

@@ -87,13 +87,16 @@ enum Command {
                             mocap eval --data data/ --sweep occlusion --max-takes 60 --plot occlusion.png\n  \
                             mocap eval --data data/ --grid --protocol ours --max-takes 60 --plot grid.png")]
     Eval(Box<cmd::eval::EvalArgs>),
-    /// Solve a labelled marker capture into a skeleton animation (the Holden 2018 baseline).
+    /// Solve a labelled marker capture into a skeleton animation (MoCap-Solver by default).
     ///
-    /// Each 64-frame window is cleaned of outliers (missing and implausible markers are
-    /// re-placed from the distances between markers), registered to the rest layout of the
-    /// reference markers with the marker-reliability network, and solved frame by frame into
-    /// the body24 skeleton, then smoothed over time. The capture is solved at the model's rate
-    /// and the animation resampled back to the capture's.
+    /// Each window of frames is cleaned of outliers (missing and implausible markers are
+    /// re-placed from the distances between markers) and registered to the rest layout of the
+    /// reference markers with the marker-reliability network. MoCap-Solver then predicts the
+    /// take's skeleton, marker configuration and motion, fits every frame's pose to the
+    /// captured markers and calibrates the skeleton and marker offsets on the take; the Holden
+    /// baseline (--solver holden) solves frame by frame with the mean marker configuration.
+    /// The capture is solved at the model's rate and the animation resampled back to the
+    /// capture's.
     #[command(after_help = "Examples:\n  \
                             mocap solve formats-testdata/c3d/synthetic_cmu41_walk.c3d walk.bvh\n  \
                             mocap solve take.c3d take.fbx --model holden/\n  \

@@ -24,7 +24,7 @@ fn the_bundled_capture_solves_close_to_its_ground_truth() {
     for (name, solver, limit_mm) in [
         ("solved.bvh", "mocap-solver", MOCAP_SOLVER_LIMIT_MM),
         ("solved.glb", "mocap-solver", MOCAP_SOLVER_LIMIT_MM),
-        ("holden.bvh", "holden", 75.0),
+        ("holden.bvh", "holden", 65.0),
     ] {
         let out = tmp.path().join(name);
         let run = mocap(&["solve", raw.to_str().unwrap(), out.to_str().unwrap(), "--solver", solver]);
@@ -49,10 +49,10 @@ fn the_bundled_capture_solves_close_to_its_ground_truth() {
     }
 }
 
-/// The shipped MoCap-Solver's bound on the bundled sample: measured 79.0 mm (an undertrained
-/// model, see the README); the bound catches a broken pipeline (an untrained model scores
-/// about 190 mm), not the 15 mm target.
-const MOCAP_SOLVER_LIMIT_MM: f64 = 95.0;
+/// The shipped MoCap-Solver's bound on the bundled sample: measured 13.3 mm (43.2 mm from
+/// the networks alone, before the per-frame fit and calibration); the margin covers
+/// floating-point differences between machines, not a worse model.
+const MOCAP_SOLVER_LIMIT_MM: f64 = 18.0;
 
 #[test]
 fn truth_markers_and_report_come_with_the_solve() {

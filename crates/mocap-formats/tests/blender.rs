@@ -386,3 +386,68 @@ fn dist(o: Vec3, b: &[f64]) -> f64 {
     let d = [o.x as f64 - b[0], o.y as f64 - b[1], o.z as f64 - b[2]];
     (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
+
+/// IsaacGym's CMU FBX exports end every chain in an end site (`LThumb_end`, ...); our glTF
+/// writer keeps them as `<joint>_end` leaf joints, so Blender's import of our GLB gives
+/// every bone the length its import of the source FBX gives (a thumb 0.92 long, not a
+/// guessed 3.48). Bones with several children are not compared: each importer points
+/// those at its own heuristic (FBX: 0.01, glTF: the children's mean).
+#[test]
+fn blender_keeps_end_bone_lengths_through_our_glb() {
+    let root = repo_root();
+    let source = root.join("../shared/testdata/fbx/isaacgym_cmu_07_01.fbx");
+    if !source.is_file() {
+        return skip(&format!("no test data at {}", source.display()));
+    }
+    let python = match find_python(&root) {
+        Ok(p) => p,
+        Err(why) => return skip(&why),
+    };
+    let script = root.join("tests/python/blender_pose.py");
+    let tmp = tempfile::tempdir().unwrap();
+    let take = mocap_formats::read_skeletal(&source, &ReadOptions::default()).unwrap();
+    let glb = tmp.path().join("isaacgym.glb");
+    let scene = Scene { skeleton: Some((&take.skeleton, &take.motion)), markers: None };
+    mocap_formats::write(&scene, &glb, &WriteOptions::default()).unwrap();
+
+    let rest = |format: &str, file: &Path| -> serde_json::Map<String, Value> {
+        let json = tmp.path().join(format!("{format}.json"));
+        let out = Command::new(&python)
+            .arg(&script)
+            .args(["--format", format])
+            .arg(file)
+            .arg(&json)
+            .args(["--fps", &take.motion.frame_rate.to_string()])
+            .env("BLENDER_USER_RESOURCES", tmp.path().join("blender/resources"))
+            .env("XDG_CACHE_HOME", tmp.path().join("blender/cache"))
+            .output()
+            .expect("run blender_pose.py");
+        assert!(out.status.success(), "{format}: {}", String::from_utf8_lossy(&out.stderr));
+        let v: Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+        v["rest"].as_object().cloned().unwrap_or_default()
+    };
+    let (theirs, ours) = (rest("fbx", &source), rest("glb", &glb));
+    let length = |b: &Value| b["length"].as_f64().unwrap_or(f64::NAN);
+    let mut compared = 0;
+    let mut end_bones = 0;
+    let mut failures = Vec::new();
+    for (name, bone) in &theirs {
+        let Some(mine) = ours.get(name) else {
+            failures.push(format!("`{name}` is missing from Blender's import of our GLB"));
+            continue;
+        };
+        if bone["children"].as_u64().unwrap_or(0) > 1 {
+            continue;
+        }
+        compared += 1;
+        end_bones += usize::from(name.ends_with("_end"));
+        let (a, b) = (length(bone), length(mine));
+        // Written so that NaN fails.
+        if !((a - b).abs() <= 1e-4 * a.abs().max(1.0)) {
+            failures.push(format!("`{name}`: {a:.5} from the FBX, {b:.5} from our GLB"));
+        }
+    }
+    eprintln!("{compared} bones compared ({end_bones} end bones), {} in the FBX import", theirs.len());
+    assert!(end_bones >= 5 && compared >= 30, "too few bones compared: {compared}, {end_bones} end bones");
+    assert!(failures.is_empty(), "Blender's bone lengths differ:\n{}", failures.join("\n"));
+}

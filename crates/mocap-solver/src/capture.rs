@@ -30,7 +30,7 @@ pub enum SolverKind {
 
 impl SolverKind {
     /// The solver front ends use unless told otherwise.
-    pub const DEFAULT: SolverKind = SolverKind::Holden;
+    pub const DEFAULT: SolverKind = SolverKind::MocapSolver;
 
     /// The name used on command lines and in reports: `mocap-solver`, `holden`.
     pub fn name(self) -> &'static str {

@@ -26,8 +26,9 @@ use crate::inference::ModelError;
 use crate::metrics::{artefact_share, bone_length_std_mm, jitter, joe_deg, jpe_mm, mpe_mm};
 use crate::normalise::{Normalisation, RegistrationStrategy};
 use crate::outliers::OutlierStrategy;
+use crate::refine::Refinement;
 use crate::smoothing::SavitzkyGolay;
-use crate::solver::{MocapSolverModel, SolverStage, SolverTraining, train_mocap_solver};
+use crate::solver::{MocapSolverModel, SolverStage, SolverTraining, TRAINING_WINDOW, train_mocap_solver};
 use crate::training::Progress;
 use mocap_core::{Quat, Vec3};
 use mocap_synth::corruption::{CleanMarkers, CorruptionConfig, Corruptor, neighbours_from_rest};
@@ -461,6 +462,8 @@ pub struct AblationRow {
     pub direct: bool,
     /// One skeleton and configuration per take.
     pub aggregate: bool,
+    /// The per-frame fit and per-take calibration after the networks.
+    pub refine: bool,
     /// Seconds spent training its model (shared rows: the model's).
     pub train_seconds: f32,
     /// Its metrics.
@@ -479,7 +482,8 @@ pub struct AblationSettings {
 
 /// Trains one MoCap-Solver per variant with the same reduced budget and evaluates each:
 /// the paper's window sizes (Table 2: 16, 32, 64, 128), without the encoders (Table 3), and
-/// per-take aggregation off (the 64-frame model solved window by window). F_MR is trained
+/// on the shipped recipe's window, the steps beyond the paper turned off one at a time
+/// (the per-frame fit and calibration; per-take aggregation). F_MR is trained
 /// once and shared. `progress` gets the row's name, the stage and its progress.
 ///
 /// # Errors
@@ -493,7 +497,7 @@ pub fn ablations(
 ) -> Result<Vec<AblationRow>, ModelError> {
     let variants: [(&str, usize, bool); 5] = [
         ("window 64 (the paper's)", 64, false),
-        ("window 16", 16, false),
+        ("window 16 (the shipped recipe)", 16, false),
         ("window 32", 32, false),
         ("window 128", 128, false),
         ("without encoders (direct), window 64", 64, true),
@@ -519,18 +523,35 @@ pub fn ablations(
         }
         let train_seconds = report.preparation_seconds + report.stages.iter().map(|s| s.run.seconds).sum::<f32>();
         let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
-        rows.push(AblationRow { name: name.into(), window, direct, aggregate: true, train_seconds, metrics });
-        if k == 0 {
-            model.card.aggregate = false;
-            let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
-            rows.push(AblationRow {
-                name: "window 64, per-take aggregation off".into(),
-                window,
-                direct,
-                aggregate: false,
-                train_seconds,
-                metrics,
-            });
+        rows.push(AblationRow {
+            name: name.into(),
+            window,
+            direct,
+            aggregate: true,
+            refine: true,
+            train_seconds,
+            metrics,
+        });
+        if window == TRAINING_WINDOW && !direct {
+            // What the steps beyond the paper add, on the shipped recipe's window.
+            let shipped = model.card.refinement;
+            for (what, aggregate, refinement) in [
+                ("per-frame fit and calibration off", true, Refinement::OFF),
+                ("per-take aggregation off", false, shipped),
+            ] {
+                model.card.aggregate = aggregate;
+                model.card.refinement = refinement;
+                let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
+                rows.push(AblationRow {
+                    name: format!("window {window}, {what}"),
+                    window,
+                    direct,
+                    aggregate,
+                    refine: refinement.iterations > 0,
+                    train_seconds,
+                    metrics,
+                });
+            }
         }
     }
     Ok(rows)

@@ -14,11 +14,12 @@ seconds. The networks run on burn 0.22's pure-Rust CPU backend (`Device::flex()`
 Normalisation: [`outliers`] (one window), [`registration`] (one window), [`normalise`] (a
 whole take, window by window). MoCap-Solver: [`skeletal`] (skeleton-aware operators),
 [`kinematics`] (FK and LBS on tensors), [`encoders`] (the networks), [`solver`] (training,
-model folders, solving). The baseline follows burn's example layout: [`model`] (the residual
-MLP it shares with F_MR), [`data`] (examples cut from shards), [`training`] (the loop) and
-[`inference`] (running and saving networks); [`baseline`] puts it together and
-[`smoothing`] is its optional Savitzky-Golay filter. [`capture`] is the front ends' call,
-[`eval`] the harness and [`metrics`] the numbers.
+model folders, solving), [`refine`] (the per-frame marker fit after it). The baseline
+follows burn's example layout: [`model`] (the residual MLP it shares with F_MR), [`data`]
+(examples cut from shards), [`training`] (the loop) and [`inference`] (running and saving
+networks); [`baseline`] puts it together and [`smoothing`] is its optional Savitzky-Golay
+filter. [`capture`] is the front ends' call, [`eval`] the harness and [`metrics`] the
+numbers.
 */
 #![deny(missing_docs)]
 
@@ -33,6 +34,7 @@ pub mod metrics;
 pub mod model;
 pub mod normalise;
 pub mod outliers;
+pub mod refine;
 pub mod registration;
 pub mod skeletal;
 pub mod smoothing;

@@ -23,6 +23,9 @@ the skeleton and configuration codes of all windows are reduced to their per-dim
 median and decoded once, so bone lengths are constant over the take, and every window's
 motion is decoded against that skeleton. Windows are mapped back to global coordinates and
 blended where they overlap with triangular weights (rotations by normalised weighted sum).
+Last, beyond the paper, each frame's pose is fitted to the captured markers and the take's
+skeleton and configuration calibrated from the fitted poses ([`crate::refine`], as the
+card's `refinement` says).
 
 # A model folder
 `model.json` (the [`SolverCard`]), `networks.bpk` (the four networks, f16),
@@ -36,6 +39,7 @@ use crate::inference::{Aligned, ModelError, Network, ReliabilityNet};
 use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
 use crate::model::{Standardiser, values};
 use crate::normalise::{CleanedSpan, Normalisation, RegistrationInputs, clean_take, register_take};
+use crate::refine::{Body, Refinement, calibrate_body, refine_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
 use burn::optim::decay::WeightDecayConfig;
@@ -99,6 +103,10 @@ pub struct SolverCard {
     pub direct: bool,
     /// One skeleton and configuration per take.
     pub aggregate: bool,
+    /// The per-frame marker fit after the networks (beyond the paper; models written
+    /// before it get the default).
+    #[serde(default)]
+    pub refinement: Refinement,
     /// Standardisations.
     pub standardisers: Standardisers,
     /// What training measured.
@@ -360,6 +368,9 @@ fn window_input(local: &[Vec3], valid: &[bool]) -> Vec<f32> {
     local.iter().zip(valid).flat_map(|(p, &v)| [p.x, p.y, p.z, if v { 1.0 } else { 0.0 }]).collect()
 }
 
+/// Frames per window of the shipped recipe.
+pub const TRAINING_WINDOW: usize = 16;
+
 /// How to train MoCap-Solver.
 #[derive(Clone, Debug)]
 pub struct SolverTraining {
@@ -399,13 +410,16 @@ impl Default for SolverTraining {
                 .with_log_every(50)
         };
         SolverTraining {
-            normalisation: Normalisation::default(),
+            // 16-frame windows, not the paper's 64: at an equal CPU budget they learn far
+            // faster (bench/runs/2026-12-17-mocap-solver.md, ablations), and the per-take
+            // skeleton and configuration make up for the shorter context.
+            normalisation: Normalisation { window: TRAINING_WINDOW, ..Normalisation::default() },
             sizes: NetworkSizes::new(),
             reliability: TrainingConfig::new().with_hidden(256).with_blocks(2).with_steps(4000).with_log_every(100),
-            skeleton: run(3000, 128, 1e-3, 90.0),
+            skeleton: run(3000, 128, 1e-3, 60.0),
             config: run(3000, 128, 1e-3, 240.0),
-            motion: run(20_000, 64, 1e-3, 900.0),
-            solver: run(100_000, 64, 1e-3, 2400.0),
+            motion: run(20_000, 64, 1e-3, 1200.0),
+            solver: run(100_000, 64, 1e-3, 2100.0),
             direct: false,
             aggregate: true,
             max_takes: 0,
@@ -926,6 +940,7 @@ pub fn train_mocap_solver(
         sizes: recipe.sizes.clone(),
         direct: recipe.direct,
         aggregate: recipe.aggregate,
+        refinement: Refinement::default(),
         standardisers,
         training: serde_json::json!({
             "takes": report.takes,
@@ -1337,9 +1352,9 @@ impl MocapSolverModel {
                 w_acc[f] += w;
             }
         }
-        let local_rotations: Vec<Quat> =
+        let mut local_rotations: Vec<Quat> =
             rot_acc.iter().take(frames * j).map(|v| Quat::from_vec4(*v).normalize()).collect();
-        let root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
+        let mut root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
         let mut positions: Vec<Vec3> = (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect();
 
         // The take's skeleton and configuration: the aggregated one, or the mean over windows.
@@ -1350,7 +1365,7 @@ impl MocapSolverModel {
         let mut offsets: Vec<Vec3> = off.chunks(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
         offsets[0] = Vec3::ZERO;
         let conf = mean_rows(&config_all, 3 * m * shape.slots);
-        let configuration: Vec<Vec<Influence>> = (0..m)
+        let mut configuration: Vec<Vec<Influence>> = (0..m)
             .map(|marker| {
                 (0..shape.slots)
                     .filter(|&k| card.skin.weights[marker * shape.slots + k] > 0.0)
@@ -1365,12 +1380,25 @@ impl MocapSolverModel {
                     .collect()
             })
             .collect();
+        let refinement = &card.refinement;
+        let refined = refinement.iterations > 0;
+        let (markers, valid) = (&markers[..frames * m], &valid[..frames * m]);
+        let parents = &card.joint_parents;
+        for round in 0..=if refined { refinement.calibration_rounds } else { 0 } {
+            let body = Body { parents, offsets: &offsets, configuration: &configuration };
+            if round > 0 {
+                (offsets, configuration) = calibrate_body(&body, &local_rotations, &root, markers, valid, refinement);
+            }
+            let body = Body { parents, offsets: &offsets, configuration: &configuration };
+            refine_take(&body, &mut local_rotations, &mut root, markers, valid, refinement);
+        }
+        let body = Body { parents, offsets: &offsets, configuration: &configuration };
         // With one skeleton per take, positions follow from it exactly.
         let mut global_rotations = Vec::with_capacity(frames * j);
         let mut markers_out = Vec::with_capacity(frames * m);
         for f in 0..frames {
-            let world = fk(&card.joint_parents, &local_rotations[f * j..(f + 1) * j], root[f], &offsets);
-            if card.aggregate {
+            let world = body.world(&local_rotations[f * j..(f + 1) * j], root[f]);
+            if card.aggregate || refined {
                 for (k, (_, p)) in world.iter().enumerate() {
                     positions[f * j + k] = *p;
                 }
@@ -1389,18 +1417,6 @@ impl MocapSolverModel {
             markers: markers_out,
         })
     }
-}
-
-/// Forward kinematics of one frame.
-fn fk(parents: &[Option<usize>], local: &[Quat], root: Vec3, offsets: &[Vec3]) -> Vec<(Quat, Vec3)> {
-    let mut out: Vec<(Quat, Vec3)> = Vec::with_capacity(parents.len());
-    for (k, parent) in parents.iter().enumerate() {
-        out.push(match *parent {
-            None => (local[k], root),
-            Some(p) => (out[p].0 * local[k], out[p].1 + out[p].0 * offsets[k]),
-        });
-    }
-    out
 }
 
 /// The per-column median of the first `n` rows, as one row.

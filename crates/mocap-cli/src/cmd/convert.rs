@@ -3,7 +3,9 @@
 use super::{load, print_warnings, warnings, with_path};
 use crate::ConvertArgs;
 use anyhow::{Context, bail};
+use mocap_core::MarkerTake;
 use mocap_formats::{Contents, Format, ReadOptions, Scene, WriteOptions, c3d::Storage};
+use std::borrow::Cow;
 
 pub fn run(args: &ConvertArgs, quiet: bool) -> anyhow::Result<()> {
     refuse_to_overwrite_input(args)?;
@@ -23,21 +25,19 @@ pub fn run(args: &ConvertArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let (in_format, contents) = load(&args.input, args.skeleton.as_deref(), &read)?;
     print_warnings(&args.input, warnings(&contents), quiet);
-    let resample_take = |t: &mocap_core::MarkerTake| match args.fps {
-        Some(fps) if t.frame_rate > 0.0 && fps != t.frame_rate => t.resampled(fps),
-        _ => t.clone(),
-    };
     let (skeleton, motion, markers) = match &contents {
-        Contents::Markers(m) => (None, None, Some(resample_take(&m.take))),
+        Contents::Markers(m) => (None, None, Some(resampled_take(&m.take, args.fps))),
         Contents::Skeletal(s) => {
             let motion = match args.fps {
-                Some(fps) if s.motion.frame_rate > 0.0 && fps != s.motion.frame_rate => s.motion.resampled(fps),
-                _ => s.motion.clone(),
+                Some(fps) if s.motion.frame_rate > 0.0 && fps != s.motion.frame_rate => {
+                    Cow::Owned(s.motion.resampled(fps))
+                }
+                _ => Cow::Borrowed(&s.motion),
             };
-            (Some(&s.skeleton), Some(motion), s.markers.as_ref().map(resample_take))
+            (Some(&s.skeleton), Some(motion), s.markers.as_ref().map(|t| resampled_take(t, args.fps)))
         }
     };
-    let scene = Scene { skeleton: skeleton.zip(motion.as_ref()), markers: markers.as_ref() };
+    let scene = Scene { skeleton: skeleton.zip(motion.as_deref()), markers: markers.as_deref() };
     if out_format.is_marker_format() && scene.markers.is_none() {
         bail!(
             "{}: a {in_format} skeleton has no markers to write as {out_format}: write .bvh, .glb, .gltf or .fbx",
@@ -54,6 +54,15 @@ pub fn run(args: &ConvertArgs, quiet: bool) -> anyhow::Result<()> {
         mocap_formats::write_with_warnings(&scene, &args.output, &write).map_err(|e| with_path(e, &args.output))?;
     print_warnings(&args.output, &written, quiet);
     Ok(())
+}
+
+/// The take at `fps`, borrowed when it is already at that rate: a take can be gigabytes,
+/// and a copy costs as much as the whole conversion.
+fn resampled_take(take: &MarkerTake, fps: Option<f64>) -> Cow<'_, MarkerTake> {
+    match fps {
+        Some(fps) if take.frame_rate > 0.0 && fps != take.frame_rate => Cow::Owned(take.resampled(fps)),
+        _ => Cow::Borrowed(take),
+    }
 }
 
 /// Never overwrite what we read: compare canonical paths (the output may not exist yet).

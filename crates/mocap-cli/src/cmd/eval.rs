@@ -48,10 +48,11 @@ pub struct EvalArgs {
     /// outlier x registration strategy (O0/O1/O2 x R0/R1/R2) and evaluate each.
     #[arg(long, conflicts_with = "sweep")]
     pub grid: bool,
-    /// The MoCap-Solver ablations (paper Tables 2 and 3, and per-take aggregation): train one
-    /// model per variant (windows 16, 32, 64, 128; without the encoders) with the same
-    /// reduced budget on --grid-takes training takes, and evaluate each (the 64-frame model
-    /// also with aggregation off).
+    /// The MoCap-Solver ablations (paper Tables 2 and 3, and what goes beyond the paper):
+    /// train one model per variant (windows 16, 32, 64, 128; without the encoders) with the
+    /// same reduced budget on --grid-takes training takes, and evaluate each (the 16-frame
+    /// model also without the per-frame fit and calibration, and without per-take
+    /// aggregation).
     #[arg(long, conflicts_with_all = ["sweep", "grid"])]
     pub ablations: bool,
     /// Minutes of network training per ablation row.

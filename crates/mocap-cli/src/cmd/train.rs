@@ -29,8 +29,8 @@ pub struct TrainArgs {
     pub solver: SolverKind,
     /// Time budget in minutes for the networks, whatever the step counts say (each
     /// learning-rate decay follows its budget). MoCap-Solver splits it over its stages in
-    /// the shipped recipe's proportions (skeleton 2.5%, configuration 6.5%, motion 25%,
-    /// solver 66%); the Holden baseline spends it on its network. 0: the recipe's own
+    /// the shipped recipe's proportions (skeleton 2%, configuration 7%, motion 33%,
+    /// solver 58%); the Holden baseline spends it on its network. 0: the recipe's own
     /// budgets (MoCap-Solver: 60 min) or no limit (Holden).
     #[arg(long, value_name = "MIN", default_value_t = 0.0)]
     pub minutes: f64,
@@ -38,8 +38,9 @@ pub struct TrainArgs {
     /// an interrupted run started again with the same folder resumes where it stopped.
     #[arg(long, value_name = "DIR")]
     pub checkpoints: Option<PathBuf>,
-    /// MoCap-Solver: frames per window (a multiple of 4; the paper's 64).
-    #[arg(long, default_value_t = 64)]
+    /// MoCap-Solver: frames per window (a multiple of 4). The paper uses 64; 16 learns far
+    /// faster on a CPU budget (see the ablations in bench/runs).
+    #[arg(long, default_value_t = mocap_solver::solver::TRAINING_WINDOW)]
     pub window: usize,
     /// MoCap-Solver: predict skeleton, configuration and motion directly, without the
     /// encoders (the paper's Table 3 ablation).

@@ -4,6 +4,7 @@ use super::Storage;
 use super::header::{BLOCK, Header};
 use super::params;
 use crate::{Error, Format, Warnings, WriteOptions};
+use glam::Vec3;
 use mocap_core::{Conventions, MarkerTake, ParamData, Parameters, UpAxis};
 use rayon::prelude::*;
 use std::io::Write;
@@ -112,10 +113,9 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
     };
     out.write_all(&header.to_intel_bytes())?;
     out.write_all(&param_bytes)?;
-    let data = encode_frames(take, conv, scale, float, spf, &encoding);
-    out.write_all(&data)?;
+    let data_bytes = write_frames(take, conv, scale, float, spf, &encoding, out)?;
     // Pad the data to a whole block, as readers that read block by block expect.
-    let pad = (BLOCK - data.len() % BLOCK) % BLOCK;
+    let pad = (BLOCK - data_bytes % BLOCK) % BLOCK;
     out.write_all(&vec![0u8; pad])?;
     out.flush()?;
     Ok(warnings)
@@ -125,13 +125,17 @@ pub fn write(take: &MarkerTake, out: &mut impl Write, options: &WriteOptions) ->
 /// that fits the largest coordinate; the source file's scale is kept when it does, so
 /// an int file rewritten as int is bit-exact.
 fn point_scale(take: &MarkerTake, conv: Conventions, storage: Storage) -> f32 {
-    let max = take
+    // The largest magnitude in metres, converted once: the conversion permutes axes and
+    // divides by the unit, which keeps the order of magnitudes, so this is exactly the
+    // largest converted coordinate, in a tenth of the time.
+    let chunk = 1 << 16;
+    let largest = take
         .positions
-        .par_iter()
-        .zip(take.valid.par_iter())
-        .filter(|(_, v)| **v)
-        .map(|(p, _)| conv.from_internal(*p).abs().max_element() as f64)
-        .reduce(|| 0.0, f64::max);
+        .par_chunks(chunk)
+        .zip(take.valid.par_chunks(chunk))
+        .map(|(p, v)| p.iter().zip(v).filter(|(_, v)| **v).fold(0.0f32, |m, (p, _)| m.max(p.abs().max_element())))
+        .reduce(|| 0.0, f32::max);
+    let max = conv.from_internal(Vec3::splat(largest)).abs().max_element() as f64;
     let needed = max / INT_RANGE;
     let source = take
         .parameters
@@ -343,71 +347,91 @@ impl AnalogEncoding {
     }
 }
 
-fn encode_frames(
+/// Bytes of frame data encoded per write: a few MiB, so a take of any length is streamed
+/// through one reused buffer instead of a second copy of the whole file in memory (whose
+/// first-touch page faults cost as much as the encoding).
+const CHUNK_BYTES: usize = 4 << 20;
+
+/// Encodes and writes every frame; returns the bytes written.
+#[allow(clippy::too_many_arguments)]
+fn write_frames(
     take: &MarkerTake,
     conv: Conventions,
     scale: f32,
     float: bool,
     spf: usize,
     encoding: &AnalogEncoding,
-) -> Vec<u8> {
+    sink: &mut impl Write,
+) -> Result<usize, Error> {
     let n = take.marker_count();
     let frames = take.frame_count();
     let a = &take.analog;
     let channels = a.channels.len();
     let word = if float { 4 } else { 2 };
     let frame_bytes = (n * 4 + channels * spf) * word;
-    let mut data = vec![0u8; frames * frame_bytes];
     if frame_bytes == 0 {
-        return data;
+        return Ok(0);
     }
     let magnitude = scale.abs() as f64;
     let metres = conv.unit.metres();
     let gains: Vec<f32> = encoding.scales.iter().map(|s| nonzero(*s) * nonzero(a.general_scale)).collect();
-    data.par_chunks_mut(frame_bytes).enumerate().for_each(|(f, out)| {
-        for i in 0..n {
-            let k = f * n + i;
-            let cell = &mut out[i * 4 * word..(i + 1) * 4 * word];
-            if !take.valid[k] {
-                // Invalid: zero coordinates and a residual of -1.
+    let chunk_frames = (CHUNK_BYTES / frame_bytes).max(1);
+    let mut data = Vec::new();
+    for first in (0..frames).step_by(chunk_frames) {
+        let count = chunk_frames.min(frames - first);
+        data.clear();
+        data.resize(count * frame_bytes, 0u8);
+        data.par_chunks_mut(frame_bytes).enumerate().for_each(|(local, out)| {
+            let f = first + local;
+            for i in 0..n {
+                let k = f * n + i;
+                let cell = &mut out[i * 4 * word..(i + 1) * 4 * word];
+                if !take.valid[k] {
+                    // Invalid: zero coordinates and a residual of -1.
+                    if float {
+                        cell[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
+                    } else {
+                        cell[6..8].copy_from_slice(&(-1i16).to_le_bytes());
+                    }
+                    continue;
+                }
+                let p = conv.from_internal(take.positions[k]);
+                // Most takes carry no residuals: skip the division and rounding for those.
+                let residual = match take.residuals[k] {
+                    0.0 => 0,
+                    r => (r as f64 / metres / magnitude).round().clamp(0.0, 255.0) as u32,
+                };
+                // Cameras in the high byte, capped at 7 bits so the word stays non-negative.
+                let word_value = ((take.camera_masks[k] as u32 & 0x7f) << 8) | residual;
                 if float {
-                    cell[12..16].copy_from_slice(&(-1.0f32).to_le_bytes());
+                    for (j, v) in [p.x, p.y, p.z, word_value as f32].iter().enumerate() {
+                        cell[4 * j..4 * j + 4].copy_from_slice(&v.to_le_bytes());
+                    }
                 } else {
-                    cell[6..8].copy_from_slice(&(-1i16).to_le_bytes());
-                }
-                continue;
-            }
-            let p = conv.from_internal(take.positions[k]);
-            let residual = (take.residuals[k] as f64 / metres / magnitude).round().clamp(0.0, 255.0) as u32;
-            // Cameras in the high byte, capped at 7 bits so the word stays non-negative.
-            let word_value = ((take.camera_masks[k] as u32 & 0x7f) << 8) | residual;
-            if float {
-                for (j, v) in [p.x, p.y, p.z, word_value as f32].iter().enumerate() {
-                    cell[4 * j..4 * j + 4].copy_from_slice(&v.to_le_bytes());
-                }
-            } else {
-                for (j, v) in [p.x, p.y, p.z].iter().enumerate() {
-                    let q = (*v as f64 / magnitude).round().clamp(-32767.0, 32767.0) as i16;
-                    cell[2 * j..2 * j + 2].copy_from_slice(&q.to_le_bytes());
-                }
-                cell[6..8].copy_from_slice(&(word_value as u16).to_le_bytes());
-            }
-        }
-        let analog_out = &mut out[n * 4 * word..];
-        for s in 0..spf {
-            for (c, gain) in gains.iter().enumerate() {
-                let raw = a.values[c * a.sample_count + f * spf + s] / gain;
-                let at = (s * channels + c) * word;
-                if float {
-                    analog_out[at..at + 4].copy_from_slice(&raw.to_le_bytes());
-                } else {
-                    let q = raw.round().clamp(-32768.0, 32767.0) as i16;
-                    analog_out[at..at + 2].copy_from_slice(&q.to_le_bytes());
+                    for (j, v) in [p.x, p.y, p.z].iter().enumerate() {
+                        let q = (*v as f64 / magnitude).round().clamp(-32767.0, 32767.0) as i16;
+                        cell[2 * j..2 * j + 2].copy_from_slice(&q.to_le_bytes());
+                    }
+                    cell[6..8].copy_from_slice(&(word_value as u16).to_le_bytes());
                 }
             }
-        }
-    });
-    data
+            let analog_out = &mut out[n * 4 * word..];
+            for s in 0..spf {
+                for (c, gain) in gains.iter().enumerate() {
+                    let raw = a.values[c * a.sample_count + f * spf + s] / gain;
+                    let at = (s * channels + c) * word;
+                    if float {
+                        analog_out[at..at + 4].copy_from_slice(&raw.to_le_bytes());
+                    } else {
+                        let q = raw.round().clamp(-32768.0, 32767.0) as i16;
+                        analog_out[at..at + 2].copy_from_slice(&q.to_le_bytes());
+                    }
+                }
+            }
+        });
+        sink.write_all(&data)?;
+    }
+    Ok(frames * frame_bytes)
 }
 
 fn nonzero(x: f32) -> f32 {

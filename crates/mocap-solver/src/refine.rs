@@ -1,0 +1,396 @@
+/*!
+Per-frame marker fit and per-take calibration, beyond the paper: each frame's decoded pose is moved by a few
+Gauss-Newton steps towards the markers actually captured, with the take's decoded skeleton
+and marker configuration held fixed. The network's pose is both the starting point and a
+prior (a pull back towards it), so joints no marker constrains stay where the network put
+them. Mislabelled, shifted and ghost markers are kept out by robust weights: a marker far
+from its predicted place, measured against the frame's median residual, is ignored for that
+iteration, and one moderately far counts less (Huber).
+
+Between fits, the take is calibrated ([`calibrate_body`]): with the fitted poses held, the
+skeleton's offsets and the markers' offsets are re-estimated from the whole take, which
+corrects bone lengths and marker placements the networks got only roughly right.
+
+The unknowns of a frame are a small rotation `w_a` of every joint in its own frame
+(`local_a <- local_a * exp(w_a)`) and a translation of the root. Rotating joint `a` by
+`w_a` turns everything below it about the joint's position `p_a` by the world-frame axis
+`G_a w_a`, so a skinned point `x` moves by `(G_a w_a) x (x - p_a)`: its Jacobian block is
+`-[x - p_a]_x G_a`, summed over the marker's skinning joints and their ancestors.
+*/
+
+use glam::{Mat3, Quat, Vec3};
+use mocap_synth::markerset::Influence;
+use nalgebra::{DMatrix, DVector};
+
+/// How the per-frame fit runs.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Refinement {
+    /// Gauss-Newton iterations per frame (0: no refinement).
+    pub iterations: usize,
+    /// Weight of the pull back to the network's pose: squared metres of marker error
+    /// per squared radian of joint rotation.
+    pub prior: f32,
+    /// Residuals up to this (or the frame's median residual, if larger) count fully;
+    /// beyond, their weight falls off as `huber / residual`. Metres.
+    pub huber: f32,
+    /// A marker whose residual exceeds this (or three times the frame's median, if
+    /// larger) is ignored for the iteration. Metres.
+    pub cutoff: f32,
+    /// Rounds of per-take calibration, each followed by a new fit: the skeleton and every
+    /// marker's offsets re-estimated from the fitted poses of the whole take.
+    pub calibration_rounds: usize,
+}
+
+impl Refinement {
+    /// No refinement: the network's poses as they are.
+    pub const OFF: Refinement =
+        Refinement { iterations: 0, prior: 0.0, huber: 0.0, cutoff: 0.0, calibration_rounds: 0 };
+}
+
+impl Default for Refinement {
+    fn default() -> Refinement {
+        Refinement { iterations: 3, prior: 3e-3, huber: 0.01, cutoff: 0.1, calibration_rounds: 2 }
+    }
+}
+
+/// What a frame is fitted with: the take's skeleton and marker configuration.
+pub struct Body<'a> {
+    /// Parent of each joint (the root first, parents before children).
+    pub parents: &'a [Option<usize>],
+    /// Rest offsets from each joint's parent.
+    pub offsets: &'a [Vec3],
+    /// Each marker's skinning.
+    pub configuration: &'a [Vec<Influence>],
+}
+
+impl Body<'_> {
+    /// Global rotation and position of every joint.
+    pub fn world(&self, local: &[Quat], root: Vec3) -> Vec<(Quat, Vec3)> {
+        let mut out: Vec<(Quat, Vec3)> = Vec::with_capacity(self.parents.len());
+        for (k, parent) in self.parents.iter().enumerate() {
+            out.push(match *parent {
+                None => (local[k], root),
+                Some(p) => (out[p].0 * local[k], out[p].1 + out[p].0 * self.offsets[k]),
+            });
+        }
+        out
+    }
+
+    /// Each joint and its ancestors, the joint first.
+    fn chains(&self) -> Vec<Vec<usize>> {
+        (0..self.parents.len()).map(|k| std::iter::successors(Some(k), |&a| self.parents[a]).collect()).collect()
+    }
+}
+
+/// Fits every frame (`local`: frame-major joint rotations, `root`: one position per frame)
+/// to the captured `markers` (frame-major in the configuration's order, `valid` where seen).
+pub fn refine_take(
+    body: &Body,
+    local: &mut [Quat],
+    root: &mut [Vec3],
+    markers: &[Vec3],
+    valid: &[bool],
+    settings: &Refinement,
+) {
+    use rayon::prelude::*;
+    if settings.iterations == 0 {
+        return;
+    }
+    let (j, m) = (body.parents.len(), body.configuration.len());
+    let chains = body.chains();
+    local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
+        let cells = f * m..(f + 1) * m;
+        refine_frame(body, &chains, local, root, &markers[cells.clone()], &valid[cells], settings);
+    });
+}
+
+/// How many frames' worth of evidence the current estimate counts for in a calibration:
+/// enough to settle what the take cannot tell apart (a marker between two joints that
+/// move together, a joint that never bends), too little to outweigh a take's worth of
+/// frames.
+const CALIBRATION_PRIOR_FRAMES: f64 = 10.0;
+
+/// At most this many frames, evenly spread, enter a calibration: a few thousand poses
+/// pin a body down, and an hour-long take costs no more than a minute-long one.
+const CALIBRATION_FRAMES: usize = 3000;
+
+/// Re-estimates the take's skeleton (every joint's offset from its parent) and marker
+/// configuration (every marker's offsets) from the fitted poses (arguments as
+/// [`refine_take`]'s), holding the global joint rotations and the root positions.
+///
+/// With those held, every skinned marker is linear in the unknowns: a joint sits at the
+/// root plus its ancestors' offsets turned by their parents' rotations, and a marker at
+/// `sum_k w_k (G_k o_k + p_k)`. So one linear least-squares problem over the frames where
+/// each marker was seen within `settings.cutoff` of its fitted place, pulled towards the
+/// current estimate, gives both.
+pub fn calibrate_body(
+    body: &Body,
+    local: &[Quat],
+    root: &[Vec3],
+    markers: &[Vec3],
+    valid: &[bool],
+    settings: &Refinement,
+) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
+    use rayon::prelude::*;
+    let (j, m) = (body.parents.len(), body.configuration.len());
+    let chains = body.chains();
+    // Unknown blocks of 3: the joints' offsets (the root's stays zero), then each marker's
+    // influences in order.
+    let first_influence: Vec<usize> = body
+        .configuration
+        .iter()
+        .scan(j, |next, c| {
+            let first = *next;
+            *next += c.len();
+            Some(first)
+        })
+        .collect();
+    let unknowns = 3 * (j + body.configuration.iter().map(Vec::len).sum::<usize>());
+    let frames = root.len();
+    let step = frames.div_ceil(CALIBRATION_FRAMES).max(1);
+    let empty = || (DMatrix::<f64>::zeros(unknowns, unknowns), DVector::<f64>::zeros(unknowns));
+    let (mut n, mut v) = (0..frames)
+        .into_par_iter()
+        .step_by(step)
+        .fold(empty, |(mut n, mut v), f| {
+            let world = body.world(&local[f * j..(f + 1) * j], root[f]);
+            let mut blocks: Vec<(usize, Mat3)> = Vec::with_capacity(24);
+            for (i, influences) in body.configuration.iter().enumerate() {
+                let (seen, observed) = (valid[f * m + i], markers[f * m + i]);
+                if !seen || crate::capture::skin(influences, &world).distance(observed) > settings.cutoff {
+                    continue;
+                }
+                blocks.clear();
+                for (s, c) in influences.iter().enumerate() {
+                    let rotation = Mat3::from_quat(world[c.joint].0) * c.weight;
+                    blocks.push((first_influence[i] + s, rotation));
+                    for &a in chains[c.joint].iter().filter(|&&a| a != 0) {
+                        let parent = body.parents[a].expect("only the root has no parent");
+                        let turn = Mat3::from_quat(world[parent].0) * c.weight;
+                        match blocks.iter_mut().find(|(b, _)| *b == a) {
+                            Some((_, t)) => *t += turn,
+                            None => blocks.push((a, turn)),
+                        }
+                    }
+                }
+                // Weights sum to one: the root position moves every marker as a whole.
+                let target = observed - root[f];
+                accumulate(&mut n, &mut v, &blocks, target, 1.0);
+            }
+            (n, v)
+        })
+        .reduce(empty, |(na, va), (nb, vb)| (na + nb, va + vb));
+    let current: Vec<Vec3> = body
+        .offsets
+        .iter()
+        .copied()
+        .chain(body.configuration.iter().flat_map(|c| c.iter().map(|i| i.offset)))
+        .collect();
+    for (b, value) in current.iter().enumerate() {
+        for row in 0..3 {
+            n[(3 * b + row, 3 * b + row)] += CALIBRATION_PRIOR_FRAMES;
+            v[3 * b + row] += CALIBRATION_PRIOR_FRAMES * f64::from(value[row]);
+        }
+    }
+    let Some(cholesky) = n.cholesky() else { return (body.offsets.to_vec(), body.configuration.to_vec()) };
+    let solved = cholesky.solve(&v);
+    let block = |b: usize| Vec3::new(solved[3 * b] as f32, solved[3 * b + 1] as f32, solved[3 * b + 2] as f32);
+    let mut offsets: Vec<Vec3> = (0..j).map(block).collect();
+    offsets[0] = Vec3::ZERO;
+    let configuration = body
+        .configuration
+        .iter()
+        .zip(&first_influence)
+        .map(|(c, &first)| c.iter().enumerate().map(|(s, i)| Influence { offset: block(first + s), ..*i }).collect())
+        .collect();
+    (offsets, configuration)
+}
+
+/// Adds one observation's normal equations: `blocks` are the non-zero 3x3 blocks of its
+/// Jacobian (unknown block, matrix), `r` its residual or target. Only the lower triangle
+/// of `h` is written: the Cholesky factorisation reads no more.
+fn accumulate(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize, Mat3)], r: Vec3, weight: f64) {
+    for &(a, ma) in blocks {
+        let ta = ma.transpose();
+        let ga = (ta * r).as_dvec3() * weight;
+        let mut rows = g.fixed_rows_mut::<3>(3 * a);
+        rows += nalgebra::Vector3::new(ga.x, ga.y, ga.z);
+        for &(b, mb) in blocks.iter().filter(|(b, _)| *b <= a) {
+            let hab = (ta * mb).as_dmat3() * weight;
+            let mut view = h.fixed_view_mut::<3, 3>(3 * a, 3 * b);
+            view += nalgebra::Matrix3::from_column_slice(&hab.to_cols_array());
+        }
+    }
+}
+
+fn skew(v: Vec3) -> Mat3 {
+    Mat3::from_cols(Vec3::new(0.0, v.z, -v.y), Vec3::new(-v.z, 0.0, v.x), Vec3::new(v.y, -v.x, 0.0))
+}
+
+/// One frame's fit; see the module documentation.
+fn refine_frame(
+    body: &Body,
+    chains: &[Vec<usize>],
+    local: &mut [Quat],
+    root: &mut Vec3,
+    observed: &[Vec3],
+    valid: &[bool],
+    settings: &Refinement,
+) {
+    let j = local.len();
+    // Rotation blocks of the joints, then the root translation.
+    let unknowns = 3 * j + 3;
+    let network = local.to_vec();
+    // Sparse Jacobian of one marker: (block, 3x3 matrix) pairs.
+    let mut blocks: Vec<(usize, Mat3)> = Vec::with_capacity(24);
+    let mut residuals: Vec<(usize, Vec3, f32)> = Vec::with_capacity(observed.len());
+    for _ in 0..settings.iterations {
+        let world = body.world(local, *root);
+        residuals.clear();
+        for (i, influences) in body.configuration.iter().enumerate() {
+            if valid[i] {
+                let r = crate::capture::skin(influences, &world) - observed[i];
+                residuals.push((i, r, r.length()));
+            }
+        }
+        if residuals.len() < 3 {
+            return;
+        }
+        let mut lengths: Vec<f32> = residuals.iter().map(|r| r.2).collect();
+        let median = *lengths.select_nth_unstable_by(residuals.len() / 2, f32::total_cmp).1;
+        let cutoff = settings.cutoff.max(3.0 * median);
+        let huber = settings.huber.max(median);
+
+        let mut h = DMatrix::<f64>::zeros(unknowns, unknowns);
+        let mut g = DVector::<f64>::zeros(unknowns);
+        for &(i, r, length) in &residuals {
+            if length > cutoff {
+                continue;
+            }
+            let weight = f64::from(if length <= huber { 1.0 } else { huber / length });
+            blocks.clear();
+            blocks.push((j, Mat3::IDENTITY));
+            for influence in &body.configuration[i] {
+                let (rotation, position) = world[influence.joint];
+                let x = rotation * influence.offset + position;
+                for &a in &chains[influence.joint] {
+                    let (ga, pa) = world[a];
+                    let block = -skew(x - pa) * Mat3::from_quat(ga) * influence.weight;
+                    match blocks.iter_mut().find(|(b, _)| *b == a) {
+                        Some((_, m)) => *m += block,
+                        None => blocks.push((a, block)),
+                    }
+                }
+            }
+            accumulate(&mut h, &mut g, &blocks, r, weight);
+        }
+        // The prior: each joint's rotation away from the network's, as a rotation vector.
+        let prior = f64::from(settings.prior);
+        for (a, (start, now)) in network.iter().zip(local.iter()).enumerate() {
+            let away = (start.inverse() * *now).to_scaled_axis();
+            for row in 0..3 {
+                h[(3 * a + row, 3 * a + row)] += prior;
+                g[3 * a + row] += prior * f64::from(away[row]);
+            }
+        }
+        // A little damping keeps a root with no usable marker (or a joint at a singular
+        // pose) from an unbounded step.
+        for d in 0..unknowns {
+            h[(d, d)] += 1e-6;
+        }
+        let Some(cholesky) = h.cholesky() else { return };
+        let step = cholesky.solve(&(-g));
+        for (a, rotation) in local.iter_mut().enumerate() {
+            let w = Vec3::new(step[3 * a] as f32, step[3 * a + 1] as f32, step[3 * a + 2] as f32);
+            *rotation = (*rotation * Quat::from_scaled_axis(w)).normalize();
+        }
+        *root += Vec3::new(step[3 * j] as f32, step[3 * j + 1] as f32, step[3 * j + 2] as f32);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A three-joint chain with three markers per joint.
+    fn chain() -> (Vec<Option<usize>>, Vec<Vec3>, Vec<Vec<Influence>>) {
+        let parents = vec![None, Some(0), Some(1)];
+        let offsets = vec![Vec3::ZERO, Vec3::new(0.0, 0.0, 0.4), Vec3::new(0.0, 0.0, 0.4)];
+        let around = [Vec3::new(0.05, 0.0, 0.1), Vec3::new(0.0, -0.05, 0.2), Vec3::new(-0.05, 0.03, 0.3)];
+        let configuration =
+            (0..9).map(|k| vec![Influence { joint: k / 3, weight: 1.0, offset: around[k % 3] }]).collect();
+        (parents, offsets, configuration)
+    }
+
+    #[test]
+    fn a_perturbed_pose_is_pulled_back_onto_its_markers() {
+        let (parents, offsets, configuration) = chain();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        let truth = [Quat::from_rotation_x(0.3), Quat::from_rotation_y(0.5), Quat::from_rotation_z(-0.4)];
+        let truth_root = Vec3::new(0.1, 0.2, 0.9);
+        let world = body.world(&truth, truth_root);
+        let mut observed: Vec<Vec3> = configuration.iter().map(|c| crate::capture::skin(c, &world)).collect();
+        // A mislabelled marker, far away: ignored.
+        observed[8] += Vec3::new(0.5, 0.0, 0.0);
+        let valid = vec![true; 9];
+        let mut local = vec![Quat::from_rotation_x(0.2), Quat::from_rotation_y(0.35), Quat::from_rotation_z(-0.2)];
+        let mut root = [truth_root + Vec3::new(0.03, -0.02, 0.01)];
+        let settings = Refinement { prior: 1e-8, ..Refinement::default() };
+        refine_take(&body, &mut local, &mut root, &observed, &valid, &settings);
+        let fitted = body.world(&local, root[0]);
+        for (a, b) in fitted.iter().zip(&world) {
+            assert!(a.1.distance(b.1) < 1e-3, "{:?} against {:?}", a.1, b.1);
+        }
+        assert!(local[2].angle_between(truth[2]) < 0.01);
+    }
+
+    #[test]
+    fn calibration_recovers_bones_and_markers_from_true_poses() {
+        let (parents, offsets, configuration) = chain();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        // 200 varied poses of the true body, and its markers.
+        let frames = 200;
+        let mut local = Vec::new();
+        let mut markers = Vec::new();
+        for f in 0..frames {
+            let t = f as f32 * 0.37;
+            let pose = [
+                Quat::from_euler(glam::EulerRot::XYZ, t.sin() * 0.5, t.cos() * 0.3, t * 0.1),
+                Quat::from_euler(glam::EulerRot::XYZ, (1.3 * t).sin(), 0.2, (0.7 * t).cos() * 0.8),
+                Quat::from_euler(glam::EulerRot::XYZ, (0.9 * t).cos(), (1.7 * t).sin() * 0.6, 0.1),
+            ];
+            let world = body.world(&pose, Vec3::Z);
+            markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
+            local.extend(pose);
+        }
+        let root = vec![Vec3::Z; frames];
+        let valid = vec![true; markers.len()];
+        // A body off by centimetres: longer bones, shifted markers.
+        let wrong_offsets: Vec<Vec3> = offsets.iter().map(|o| *o * 1.1).collect();
+        let wrong_configuration: Vec<Vec<Influence>> = configuration
+            .iter()
+            .map(|c| c.iter().map(|i| Influence { offset: i.offset + Vec3::new(0.02, -0.01, 0.015), ..*i }).collect())
+            .collect();
+        let wrong = Body { parents: &parents, offsets: &wrong_offsets, configuration: &wrong_configuration };
+        let (fitted_offsets, fitted_configuration) =
+            calibrate_body(&wrong, &local, &root, &markers, &valid, &Refinement::default());
+        for (a, b) in fitted_offsets.iter().zip(&offsets) {
+            assert!(a.distance(*b) < 2e-3, "bone {a:?} against {b:?}");
+        }
+        for (a, b) in fitted_configuration.iter().zip(&configuration) {
+            assert!(a[0].offset.distance(b[0].offset) < 2e-3, "marker {:?} against {:?}", a[0].offset, b[0].offset);
+        }
+    }
+
+    #[test]
+    fn no_markers_leave_the_pose_alone() {
+        let (parents, offsets, configuration) = chain();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        let start = vec![Quat::from_rotation_x(0.2); 3];
+        let mut local = start.clone();
+        let mut root = [Vec3::ONE];
+        refine_take(&body, &mut local, &mut root, &[Vec3::ZERO; 9], &[false; 9], &Refinement::default());
+        assert_eq!(local, start);
+        assert_eq!(root[0], Vec3::ONE);
+    }
+}
