@@ -59,11 +59,11 @@ enum Command {
     /// Train MoCap-Solver (default) or the Holden 2018 baseline on synthetic shards.
     ///
     /// MoCap-Solver: trains the marker-reliability network F_MR, cuts every training take
-    /// into 64-frame windows (twice, half a window apart), cleans them of outliers (O2) and
-    /// registers them (R2), then trains the template-skeleton, marker-configuration and
-    /// motion autoencoders and finally the solver that predicts their codes from raw
-    /// markers, with a progress bar; every stage is checkpointed, and running the same
-    /// command again after an interruption resumes. Holden (--solver holden): F_MR and the
+    /// into windows (16 frames, see --window; twice, half a window apart), cleans them of
+    /// outliers (O2) and registers them (R2), then trains the template-skeleton,
+    /// marker-configuration and motion autoencoders and finally the solver that predicts
+    /// their codes from raw markers, with a progress bar; every stage is checkpointed, and
+    /// running the same command again after an interruption resumes. Holden (--solver holden): F_MR and the
     /// per-frame residual network from normalised markers and the marker configuration to
     /// global joint transforms. Either writes a model folder that `mocap solve --model` and
     /// `mocap eval --model` read.

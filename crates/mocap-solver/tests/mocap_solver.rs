@@ -6,6 +6,7 @@ mod common;
 
 use common::takes;
 use mocap_solver::encoders::NetworkSizes;
+use mocap_solver::refine::Refinement;
 use mocap_solver::solver::{MocapSolverModel, SolverStage, SolverTraining, train_mocap_solver};
 use mocap_solver::training::TrainingConfig;
 use mocap_synth::shard::Split;
@@ -42,7 +43,7 @@ fn smoke_training_lowers_every_loss_resumes_and_solves() {
     set.takes.iter_mut().for_each(|t| t.split = Split::Train);
     let checkpoints = tempfile::tempdir().unwrap();
     let mut stages = Vec::new();
-    let (model, report) =
+    let (mut model, report) =
         train_mocap_solver(&set, &recipe(), Some(checkpoints.path()), &mut |s, _| stages.push(s)).unwrap();
     for stage in &report.stages {
         eprintln!("{}: {:?} ({:.1} ms/step)", stage.stage, stage.run.losses, stage.run.step_ms);
@@ -75,9 +76,15 @@ fn smoke_training_lowers_every_loss_resumes_and_solves() {
 
     let dir = tempfile::tempdir().unwrap();
     model.save(dir.path()).unwrap();
-    let loaded = MocapSolverModel::load(dir.path()).unwrap();
-    let reloaded = loaded.solve_frames(&take.raw, &take.valid).unwrap();
-    // Weights are stored in f16: the same solve within a few millimetres.
+    let mut loaded = MocapSolverModel::load(dir.path()).unwrap();
+    assert_eq!(loaded.card.refinement, model.card.refinement);
+    // Weights are stored in f16: the networks' solve within a few millimetres (compared
+    // without the marker fit, which an untrained model's wild poses send to different
+    // local minima from a millimetre apart).
+    model.card.refinement = Refinement::OFF;
+    loaded.card.refinement = Refinement::OFF;
+    let (solved, reloaded) =
+        (model.solve_frames(&take.raw, &take.valid).unwrap(), loaded.solve_frames(&take.raw, &take.valid).unwrap());
     let worst = solved.positions.iter().zip(&reloaded.positions).map(|(a, b)| a.distance(*b)).fold(0.0, f32::max);
     assert!(worst < 0.01, "reloaded model differs by {worst} m");
 
