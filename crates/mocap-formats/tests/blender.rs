@@ -442,8 +442,8 @@ fn blender_keeps_end_bone_lengths_through_our_glb() {
         compared += 1;
         end_bones += usize::from(name.ends_with("_end"));
         let (a, b) = (length(bone), length(mine));
-        // Written so that NaN fails.
-        if !((a - b).abs() <= 1e-4 * a.abs().max(1.0)) {
+        let same = (a - b).abs() <= 1e-4 * a.abs().max(1.0); // NaN is not the same
+        if !same {
             failures.push(format!("`{name}`: {a:.5} from the FBX, {b:.5} from our GLB"));
         }
     }
