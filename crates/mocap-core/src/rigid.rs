@@ -1,6 +1,6 @@
 //! Small dense linear algebra for rigid fits, shared by the solver's registration and
 //! the marker-set calibration: Horn's closed-form best rotation and the symmetric
-//! eigen-decomposition it rests on (glam has neither, and a 4x4 Jacobi needs no
+//! eigen-problems it rests on (glam has neither, and matrices of order 3 and 4 need no
 //! linear-algebra crate).
 
 use glam::DQuat;
@@ -15,10 +15,105 @@ pub fn horn_rotation(s: &[[f64; 3]; 3]) -> DQuat {
         [zx - xz, xy + yx, -xx + yy - zz, yz + zy],
         [xy - yx, zx + xz, yz + zy, -xx - yy + zz],
     ];
-    let (values, vectors) = symmetric_eigen(n);
-    let best = (0..4).max_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap_or(0);
-    let q = [vectors[0][best], vectors[1][best], vectors[2][best], vectors[3][best]];
+    let q = dominant_eigenvector(&n).unwrap_or_else(|| {
+        let (values, vectors) = symmetric_eigen(n);
+        let best = (0..4).max_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap_or(0);
+        [vectors[0][best], vectors[1][best], vectors[2][best], vectors[3][best]]
+    });
     DQuat::from_xyzw(q[1], q[2], q[3], q[0]).normalize()
+}
+
+/// The eigenvector of the largest eigenvalue of a traceless symmetric 4x4 matrix (Horn's),
+/// by the QCP method (Theobald 2005): Newton's method on the characteristic polynomial
+/// from an upper bound, then a column of the adjugate of `N - λI`. About 300 flops where
+/// Jacobi spends thousands, and the rigid fits of the outlier replacement run it millions
+/// of times per hour of capture. `None` when the largest eigenvalue is not well separated
+/// from the others (the eigenvector is then ill-determined and Jacobi decides).
+fn dominant_eigenvector(n: &[[f64; 4]; 4]) -> Option<[f64; 4]> {
+    let p2: f64 = n.iter().flatten().map(|x| x * x).sum();
+    if !p2.is_finite() || p2 <= 0.0 {
+        return None;
+    }
+    let mut p3 = 0.0;
+    for i in 0..4 {
+        for j in 0..4 {
+            for k in 0..4 {
+                p3 += n[i][j] * n[j][k] * n[k][i];
+            }
+        }
+    }
+    // det(λI - N) = λ⁴ + c2 λ² + c1 λ + c0 for a traceless N (Newton's identities).
+    let (c2, c1, c0) = (-0.5 * p2, -p3 / 3.0, determinant4(n));
+    // The Frobenius norm bounds every eigenvalue; right of the largest root the
+    // polynomial is increasing and convex, so Newton descends onto it monotonically.
+    let mut lambda = p2.sqrt();
+    for _ in 0..100 {
+        let l2 = lambda * lambda;
+        let value = (l2 + c2) * l2 + c1 * lambda + c0;
+        let slope = 4.0 * l2 * lambda + 2.0 * c2 * lambda + c1;
+        if slope.is_nan() || slope <= 0.0 {
+            break;
+        }
+        let step = value / slope;
+        lambda -= step;
+        if step.abs() <= 1e-13 * p2.sqrt() {
+            break;
+        }
+    }
+    let mut m = *n;
+    for (i, row) in m.iter_mut().enumerate() {
+        row[i] -= lambda;
+    }
+    // N - λI has rank 3: every column of its adjugate is a multiple of the eigenvector;
+    // the longest is the best conditioned.
+    let adjugate = adjugate4(&m);
+    let (best, norm) = (0..4)
+        .map(|c| (c, (0..4).map(|r| adjugate[r][c] * adjugate[r][c]).sum::<f64>()))
+        .max_by(|a, b| a.1.total_cmp(&b.1))?;
+    // The longest column is about the product of the gaps to the other eigenvalues.
+    if norm.is_nan() || norm.sqrt() <= 1e-6 * p2 * p2.sqrt() {
+        return None;
+    }
+    Some(std::array::from_fn(|r| adjugate[r][best]))
+}
+
+fn determinant3(m: [[f64; 3]; 3]) -> f64 {
+    m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+}
+
+/// The minor of `m` without row `r` and column `c`.
+fn minor4(m: &[[f64; 4]; 4], r: usize, c: usize) -> f64 {
+    let rows: [usize; 3] = std::array::from_fn(|k| if k < r { k } else { k + 1 });
+    let cols: [usize; 3] = std::array::from_fn(|k| if k < c { k } else { k + 1 });
+    determinant3(std::array::from_fn(|a| std::array::from_fn(|b| m[rows[a]][cols[b]])))
+}
+
+fn determinant4(m: &[[f64; 4]; 4]) -> f64 {
+    (0..4).map(|c| if c % 2 == 0 { 1.0 } else { -1.0 } * m[0][c] * minor4(m, 0, c)).sum()
+}
+
+fn adjugate4(m: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
+    std::array::from_fn(|r| std::array::from_fn(|c| if (r + c) % 2 == 0 { 1.0 } else { -1.0 } * minor4(m, c, r)))
+}
+
+/// The eigenvalues of a symmetric 3x3 matrix, largest first, in closed form (Smith 1961):
+/// the rigid fit's shape test needs only these, and the trigonometric formula costs a
+/// fraction of a Jacobi sweep.
+pub fn symmetric_eigenvalues3(a: [[f64; 3]; 3]) -> [f64; 3] {
+    let off = a[0][1] * a[0][1] + a[0][2] * a[0][2] + a[1][2] * a[1][2];
+    let q = (a[0][0] + a[1][1] + a[2][2]) / 3.0;
+    let (d0, d1, d2) = (a[0][0] - q, a[1][1] - q, a[2][2] - q);
+    let p = ((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0).sqrt();
+    if p.is_nan() || p <= 0.0 {
+        return [q; 3];
+    }
+    let b =
+        [[d0 / p, a[0][1] / p, a[0][2] / p], [a[1][0] / p, d1 / p, a[1][2] / p], [a[2][0] / p, a[2][1] / p, d2 / p]];
+    let phi = (determinant3(b) / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
+    let largest = q + 2.0 * p * phi.cos();
+    let smallest = q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos();
+    [largest, 3.0 * q - largest - smallest, smallest]
 }
 
 /// Eigen-decomposition of a small symmetric matrix by cyclic Jacobi rotations: the
@@ -79,6 +174,56 @@ mod tests {
             }
         }
         assert!((values.iter().sum::<f64>() - 14.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn closed_forms_agree_with_jacobi() {
+        // A small deterministic generator: the test needs spread, not statistics.
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let mut closed_form = 0;
+        for _ in 0..500 {
+            let s: [[f64; 3]; 3] = std::array::from_fn(|_| std::array::from_fn(|_| next()));
+            let symmetric: [[f64; 3]; 3] = std::array::from_fn(|r| std::array::from_fn(|c| s[r][c] + s[c][r]));
+            let mut values = symmetric_eigen(symmetric).0;
+            values.sort_by(|a, b| b.total_cmp(a));
+            let closed = symmetric_eigenvalues3(symmetric);
+            for k in 0..3 {
+                assert!((values[k] - closed[k]).abs() < 1e-9, "{values:?} against {closed:?}");
+            }
+            let [[xx, xy, xz], [yx, yy, yz], [zx, zy, zz]] = s;
+            let n = [
+                [xx + yy + zz, yz - zy, zx - xz, xy - yx],
+                [yz - zy, xx - yy - zz, xy + yx, zx + xz],
+                [zx - xz, xy + yx, -xx + yy - zz, yz + zy],
+                [xy - yx, zx + xz, yz + zy, -xx - yy + zz],
+            ];
+            let (values, vectors) = symmetric_eigen(n);
+            let best = (0..4).max_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap();
+            if let Some(v) = dominant_eigenvector(&n) {
+                let length = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                let dot: f64 = (0..4).map(|r| v[r] / length * vectors[r][best]).sum();
+                assert!(dot.abs() > 1.0 - 1e-9, "{dot}");
+                closed_form += 1;
+            }
+        }
+        assert!(closed_form > 450, "QCP decided only {closed_form} of 500");
+        assert_eq!(symmetric_eigenvalues3([[2.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 2.0]]), [2.0; 3]);
+        // A repeated largest eigenvalue has no single eigenvector: Jacobi decides.
+        assert!(
+            dominant_eigenvector(&[
+                [1.0, 0.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0, 0.0],
+                [0.0, 0.0, -1.0, 0.0],
+                [0.0, 0.0, 0.0, -1.0]
+            ])
+            .is_none()
+        );
     }
 
     #[test]

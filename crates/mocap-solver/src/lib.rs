@@ -32,6 +32,7 @@ pub mod inference;
 pub mod kinematics;
 pub mod metrics;
 pub mod model;
+mod normal_equations;
 pub mod normalise;
 pub mod outliers;
 pub mod refine;

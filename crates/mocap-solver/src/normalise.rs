@@ -130,9 +130,10 @@ pub struct CleanedSpan {
 /// # Shapes
 /// `markers` and `valid`: frame-major, `frames * marker_count` entries.
 pub fn clean_take(markers: &[Vec3], valid: &[bool], marker_count: usize, settings: &Normalisation) -> Vec<CleanedSpan> {
+    use rayon::prelude::*;
     let config = settings.outlier_config();
     window_spans(markers.len() / marker_count.max(1), settings.window)
-        .into_iter()
+        .into_par_iter()
         .map(|span| {
             let cells = span.frames.start * marker_count..span.frames.end * marker_count;
             let cleaned = clean_window(&markers[cells.clone()], &valid[cells], marker_count, &config);

@@ -384,27 +384,32 @@ impl<'a> Window<'a> {
             .iter()
             .map(|&j| (-(at(g, j).distance_squared(at(g, i))) / (2.0 * NEIGHBOURHOOD * NEIGHBOURHOOD)).exp().max(1e-6))
             .collect();
-        let miss = |fit: &RigidFit, k: usize| fit.transform.apply(source[k]).distance(dest[k]);
+        let misses = |fit: &RigidFit| -> Vec<f32> {
+            source.iter().zip(&dest).map(|(&s, &d)| fit.transform.apply(s).distance(d)).collect()
+        };
         // A shifted neighbour close to the marker can drag the first fit far enough that
         // reweighting alone does not recover: first drop, one at a time, the neighbours that
         // miss by most (in weighted terms), then reweight.
         let mut weights = near.clone();
         let mut fit = fit_rigid(&source, &dest, &weights);
         for _ in 0..TRIMS {
+            let miss = misses(&fit);
             let worst = (0..both.len())
-                .filter(|&k| weights[k] > 0.0 && miss(&fit, k) > FOLLOW_GATE)
-                .max_by(|&a, &b| (near[a] * miss(&fit, a)).total_cmp(&(near[b] * miss(&fit, b))));
+                .filter(|&k| weights[k] > 0.0 && miss[k] > FOLLOW_GATE)
+                .max_by(|&a, &b| (near[a] * miss[a]).total_cmp(&(near[b] * miss[b])));
             let Some(worst) = worst else { break };
             weights[worst] = 0.0;
             fit = fit_rigid(&source, &dest, &weights);
         }
         for _ in 0..2 {
+            let miss = misses(&fit);
             let reweighted: Vec<f32> =
-                (0..both.len()).map(|k| weights[k] * cauchy(f64::from(miss(&fit, k))) as f32).collect();
+                (0..both.len()).map(|k| weights[k] * cauchy(f64::from(miss[k])) as f32).collect();
             fit = fit_rigid(&source, &dest, &reweighted);
         }
+        let miss = misses(&fit);
         let followers = (0..both.len())
-            .filter(|&k| miss(&fit, k) < FOLLOW_GATE)
+            .filter(|&k| miss[k] < FOLLOW_GATE)
             .map(|k| (both[k], source[k].distance(at(g, i))))
             .collect();
         Some((fit.transform.apply(at(g, i)), followers))

@@ -18,7 +18,8 @@ The unknowns of a frame are a small rotation `w_a` of every joint in its own fra
 `-[x - p_a]_x G_a`, summed over the marker's skinning joints and their ancestors.
 */
 
-use glam::{Mat3, Quat, Vec3};
+use crate::normal_equations::{BlockPattern, BlockSystem};
+use glam::{DVec3, Mat3, Quat, Vec3};
 use mocap_synth::markerset::Influence;
 use nalgebra::{DMatrix, DVector};
 
@@ -80,6 +81,24 @@ impl Body<'_> {
     fn chains(&self) -> Vec<Vec<usize>> {
         (0..self.parents.len()).map(|k| std::iter::successors(Some(k), |&a| self.parents[a]).collect()).collect()
     }
+
+    /// The sparsity of a frame's fit: joint blocks `0..j` and the root translation `j`,
+    /// each marker coupling the chains of its skinning joints with the translation;
+    /// eliminated leaves first (children come after their parents), the translation last.
+    fn fit_pattern(&self, chains: &[Vec<usize>]) -> BlockPattern {
+        let j = self.parents.len();
+        let order: Vec<usize> = (0..j).rev().chain([j]).collect();
+        let couplings = self.configuration.iter().map(|influences| {
+            let mut group = vec![j];
+            for a in influences.iter().flat_map(|i| &chains[i.joint]) {
+                if !group.contains(a) {
+                    group.push(*a);
+                }
+            }
+            group
+        });
+        BlockPattern::new(j + 1, &order, couplings)
+    }
 }
 
 /// Fits every frame (`local`: frame-major joint rotations, `root`: one position per frame)
@@ -98,9 +117,10 @@ pub fn refine_take(
     }
     let (j, m) = (body.parents.len(), body.configuration.len());
     let chains = body.chains();
+    let pattern = body.fit_pattern(&chains);
     local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
         let cells = f * m..(f + 1) * m;
-        refine_frame(body, &chains, local, root, &markers[cells.clone()], &valid[cells], settings);
+        refine_frame(body, &chains, &pattern, local, root, &markers[cells.clone()], &valid[cells], settings);
     });
 }
 
@@ -183,7 +203,7 @@ pub fn calibrate_body(
                     }
                     // Weights sum to one: the root position moves every marker as a whole.
                     let target = observed - root[f];
-                    accumulate(&mut n, &mut v, &blocks, target, 1.0);
+                    accumulate_dense(&mut n, &mut v, &blocks, target);
                 }
             }
             (n, v)
@@ -216,31 +236,30 @@ pub fn calibrate_body(
     (offsets, configuration)
 }
 
-/// Adds one observation's normal equations: `blocks` are the non-zero 3x3 blocks of its
-/// Jacobian (unknown block, matrix), `r` its residual or target. Only the lower triangle
-/// of `h` is written: the Cholesky factorisation reads no more.
-fn accumulate(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize, Mat3)], r: Vec3, weight: f64) {
+/// Adds one observation's normal equations to the calibration's dense system, unit
+/// weight: `blocks` are the non-zero 3x3 blocks of its Jacobian (unknown block, matrix),
+/// `r` its target. Only the lower triangle of `h` is written: the Cholesky factorisation
+/// reads no more.
+fn accumulate_dense(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize, Mat3)], r: Vec3) {
     for &(a, ma) in blocks {
         let ta = ma.transpose();
-        let ga = (ta * r).as_dvec3() * weight;
+        let ga = (ta * r).as_dvec3();
         let mut rows = g.fixed_rows_mut::<3>(3 * a);
         rows += nalgebra::Vector3::new(ga.x, ga.y, ga.z);
         for &(b, mb) in blocks.iter().filter(|(b, _)| *b <= a) {
-            let hab = (ta * mb).as_dmat3() * weight;
+            let hab = (ta * mb).as_dmat3();
             let mut view = h.fixed_view_mut::<3, 3>(3 * a, 3 * b);
             view += nalgebra::Matrix3::from_column_slice(&hab.to_cols_array());
         }
     }
 }
 
-fn skew(v: Vec3) -> Mat3 {
-    Mat3::from_cols(Vec3::new(0.0, v.z, -v.y), Vec3::new(-v.z, 0.0, v.x), Vec3::new(v.y, -v.x, 0.0))
-}
-
 /// One frame's fit; see the module documentation.
+#[allow(clippy::too_many_arguments)]
 fn refine_frame(
     body: &Body,
     chains: &[Vec<usize>],
+    pattern: &BlockPattern,
     local: &mut [Quat],
     root: &mut Vec3,
     observed: &[Vec3],
@@ -248,11 +267,9 @@ fn refine_frame(
     settings: &Refinement,
 ) {
     let j = local.len();
-    // Rotation blocks of the joints, then the root translation.
-    let unknowns = 3 * j + 3;
     let network = local.to_vec();
-    // Sparse Jacobian of one marker: (block, 3x3 matrix) pairs.
-    let mut blocks: Vec<(usize, Mat3)> = Vec::with_capacity(24);
+    // A marker's Jacobian: `skew(u_a)` per joint `a` above it (see `add_marker`).
+    let mut axes: Vec<(usize, DVec3)> = Vec::with_capacity(24);
     let mut residuals: Vec<(usize, Vec3, f32)> = Vec::with_capacity(observed.len());
     for _ in 0..settings.iterations {
         let world = body.world(local, *root);
@@ -271,50 +288,71 @@ fn refine_frame(
         let cutoff = settings.cutoff.max(3.0 * median);
         let huber = settings.huber.max(median);
 
-        let mut h = DMatrix::<f64>::zeros(unknowns, unknowns);
-        let mut g = DVector::<f64>::zeros(unknowns);
+        // Unknowns: each joint's rotation as a world-frame axis `G_a w_a` (then turned back
+        // into its own frame), and the root translation `j`.
+        let mut system = BlockSystem::new(pattern);
         for &(i, r, length) in &residuals {
             if length > cutoff {
                 continue;
             }
             let weight = f64::from(if length <= huber { 1.0 } else { huber / length });
-            blocks.clear();
-            blocks.push((j, Mat3::IDENTITY));
+            axes.clear();
             for influence in &body.configuration[i] {
                 let (rotation, position) = world[influence.joint];
                 let x = rotation * influence.offset + position;
                 for &a in &chains[influence.joint] {
-                    let (ga, pa) = world[a];
-                    let block = -skew(x - pa) * Mat3::from_quat(ga) * influence.weight;
-                    match blocks.iter_mut().find(|(b, _)| *b == a) {
-                        Some((_, m)) => *m += block,
-                        None => blocks.push((a, block)),
+                    let u = ((world[a].1 - x) * influence.weight).as_dvec3();
+                    match axes.iter_mut().find(|(b, _)| *b == a) {
+                        Some((_, v)) => *v += u,
+                        None => axes.push((a, u)),
                     }
                 }
             }
-            accumulate(&mut h, &mut g, &blocks, r, weight);
+            add_marker(&mut system, &axes, j, r.as_dvec3(), weight);
         }
-        // The prior: each joint's rotation away from the network's, as a rotation vector.
+        // The prior: each joint's rotation away from the network's, as a rotation vector
+        // (isotropic, so the same in world axes).
         let prior = f64::from(settings.prior);
         for (a, (start, now)) in network.iter().zip(local.iter()).enumerate() {
-            let away = (start.inverse() * *now).to_scaled_axis();
-            for row in 0..3 {
-                h[(3 * a + row, 3 * a + row)] += prior;
-                g[3 * a + row] += prior * f64::from(away[row]);
-            }
+            let away = world[a].0 * (start.inverse() * *now).to_scaled_axis();
+            system.add_diagonal(a, [prior; 3]);
+            system.add_rhs(a, (away.as_dvec3() * prior).to_array());
         }
         // A little damping keeps a root with no usable marker (or a joint at a singular
         // pose) from an unbounded step.
-        for d in 0..unknowns {
-            h[(d, d)] += 1e-6;
+        for a in 0..=j {
+            system.add_diagonal(a, [1e-6; 3]);
         }
-        let Some(cholesky) = h.cholesky() else { return };
-        let step = cholesky.solve(&(-g));
+        // The system is H x = g with g the gradient; the Gauss-Newton step is -x.
+        let Some(x) = system.solve() else { return };
+        let step = |a: usize| -Vec3::new(x[a][0] as f32, x[a][1] as f32, x[a][2] as f32);
         for (a, rotation) in local.iter_mut().enumerate() {
-            let w = Vec3::new(step[3 * a] as f32, step[3 * a + 1] as f32, step[3 * a + 2] as f32);
-            *rotation = (*rotation * Quat::from_scaled_axis(w)).normalize();
+            let turn = world[a].0.inverse() * step(a);
+            *rotation = (*rotation * Quat::from_scaled_axis(turn)).normalize();
         }
-        *root += Vec3::new(step[3 * j] as f32, step[3 * j + 1] as f32, step[3 * j + 2] as f32);
+        *root += step(j);
+    }
+}
+
+/// Adds one marker's normal equations. Turning joint `a` about the world axis `ω` moves a
+/// skinned point `x` by `ω × (x - p_a)`: the block is `skew(u_a)` with `u_a` the
+/// weight-summed `p_a - x` of the marker's influences below `a`, and the translation's is
+/// the identity. Blocks of skew matrices multiply in closed form,
+/// `skew(u)ᵀ skew(v) = (u·v) I - v uᵀ`, a fraction of a general 3x3 product.
+fn add_marker(system: &mut BlockSystem, axes: &[(usize, DVec3)], translation: usize, r: DVec3, weight: f64) {
+    let skew_rows = |u: DVec3| [[0.0, -u.z, u.y], [u.z, 0.0, -u.x], [-u.y, u.x, 0.0]];
+    system.add_rhs(translation, (r * weight).to_array());
+    system.add(translation, translation, &[[weight, 0.0, 0.0], [0.0, weight, 0.0], [0.0, 0.0, weight]]);
+    for (x, &(a, u)) in axes.iter().enumerate() {
+        system.add_rhs(a, (r.cross(u) * weight).to_array());
+        // skew(u)ᵀ I.
+        system.add(a, translation, &skew_rows(-u * weight));
+        for &(b, v) in &axes[..=x] {
+            let (uw, dot) = (u * weight, u.dot(v) * weight);
+            let block: [[f64; 3]; 3] =
+                std::array::from_fn(|p| std::array::from_fn(|q| if p == q { dot } else { 0.0 } - v[p] * uw[q]));
+            system.add(a, b, &block);
+        }
     }
 }
 

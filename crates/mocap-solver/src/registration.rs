@@ -37,7 +37,7 @@ picks the frame of smallest rotation over the whole window with no reliability n
 its numbers come with oracle registration. Here the transform only ever sees raw markers.
 */
 
-use mocap_core::rigid::{horn_rotation, symmetric_eigen};
+use mocap_core::rigid::{horn_rotation, symmetric_eigen, symmetric_eigenvalues3};
 use mocap_core::{Quat, Vec3};
 
 /// A rigid transform (rotation then translation, no scale): `p ↦ rotation * p + translation`.
@@ -148,31 +148,23 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
     assert_eq!(source.len(), weights.len(), "weights and points differ in length");
     let used = |i: usize| weights[i] > 0.0 && weights[i].is_finite() && source[i].is_finite() && target[i].is_finite();
 
+    // One pass of weighted moments about the first point used (a shift that keeps the
+    // centring below from cancelling digits), then centred algebraically.
+    let Some(first) = (0..source.len()).find(|&i| used(i)) else {
+        return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
+    };
+    let (s0, t0) = (source[first].as_dvec3(), target[first].as_dvec3());
     let mut total = 0.0f64;
     let (mut sc, mut tc) = ([0.0f64; 3], [0.0f64; 3]);
-    for i in (0..source.len()).filter(|&i| used(i)) {
-        let w = f64::from(weights[i]);
-        total += w;
-        for k in 0..3 {
-            sc[k] += w * f64::from(source[i][k]);
-            tc[k] += w * f64::from(target[i][k]);
-        }
-    }
-    if total <= 0.0 {
-        return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
-    }
-    for k in 0..3 {
-        sc[k] /= total;
-        tc[k] /= total;
-    }
-
-    // Weighted covariances of each set (for degeneracy) and the cross-covariance (for Horn).
     let (mut cov_s, mut cov_t, mut cross) = ([[0.0f64; 3]; 3], [[0.0f64; 3]; 3], [[0.0f64; 3]; 3]);
-    for i in (0..source.len()).filter(|&i| used(i)) {
+    for i in (first..source.len()).filter(|&i| used(i)) {
         let w = f64::from(weights[i]);
-        let a: [f64; 3] = std::array::from_fn(|k| f64::from(source[i][k]) - sc[k]);
-        let b: [f64; 3] = std::array::from_fn(|k| f64::from(target[i][k]) - tc[k]);
+        let a = (source[i].as_dvec3() - s0).to_array();
+        let b = (target[i].as_dvec3() - t0).to_array();
+        total += w;
         for r in 0..3 {
+            sc[r] += w * a[r];
+            tc[r] += w * b[r];
             for c in 0..3 {
                 cov_s[r][c] += w * a[r] * a[c];
                 cov_t[r][c] += w * b[r] * b[c];
@@ -180,8 +172,20 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
             }
         }
     }
-    let (shape_s, axis_s) = principal(cov_s, total);
-    let (shape_t, axis_t) = principal(cov_t, total);
+    if total <= 0.0 {
+        return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
+    }
+    sc = sc.map(|x| x / total);
+    tc = tc.map(|x| x / total);
+    for r in 0..3 {
+        for c in 0..3 {
+            cov_s[r][c] -= total * sc[r] * sc[c];
+            cov_t[r][c] -= total * tc[r] * tc[c];
+            cross[r][c] -= total * sc[r] * tc[c];
+        }
+    }
+    let (sc, tc) = (std::array::from_fn(|k| sc[k] + s0[k]), std::array::from_fn(|k| tc[k] + t0[k]));
+    let (shape_s, shape_t) = (shape(cov_s, total), shape(cov_t, total));
     let degeneracy = match (shape_s, shape_t) {
         (Degeneracy::Coincident, _) | (_, Degeneracy::Coincident) => Degeneracy::Coincident,
         (Degeneracy::Collinear, _) | (_, Degeneracy::Collinear) => Degeneracy::Collinear,
@@ -193,7 +197,7 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
         Degeneracy::Collinear => {
             // The smallest rotation taking the source line onto the target line, with the
             // line directions paired the way the points are.
-            let mut v = axis_t;
+            let (axis_s, mut v) = (principal_axis(cov_s), principal_axis(cov_t));
             let along: f64 = (0..3).map(|r| (0..3).map(|c| axis_s[r] * cross[r][c] * v[c]).sum::<f64>()).sum();
             if along < 0.0 {
                 v = v.map(|x| -x);
@@ -216,23 +220,27 @@ fn to_vec3(v: [f64; 3]) -> Vec3 {
     Vec3::new(v[0] as f32, v[1] as f32, v[2] as f32)
 }
 
-/// The shape of a point set from its weighted covariance (`total` the weight sum): its
-/// degeneracy (`None` standing for "spans a plane or more") and its principal axis.
-fn principal(cov: [[f64; 3]; 3], total: f64) -> (Degeneracy, [f64; 3]) {
-    let (values, vectors) = symmetric_eigen(cov);
-    let mut order = [0usize, 1, 2];
-    order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
-    let extent = (values[order[0]].max(0.0) / total).sqrt();
-    let lateral = (values[order[1]].max(0.0) / total).sqrt();
-    let axis = std::array::from_fn(|r| vectors[r][order[0]]);
-    let shape = if extent < COINCIDENT_SPREAD {
+/// The shape of a point set from its weighted covariance (`total` the weight sum), with
+/// `None` standing for "spans a plane or more".
+fn shape(cov: [[f64; 3]; 3], total: f64) -> Degeneracy {
+    let [largest, middle, _] = symmetric_eigenvalues3(cov);
+    let extent = (largest.max(0.0) / total).sqrt();
+    let lateral = (middle.max(0.0) / total).sqrt();
+    if extent < COINCIDENT_SPREAD {
         Degeneracy::Coincident
     } else if lateral < COLLINEAR_RATIO * extent {
         Degeneracy::Collinear
     } else {
         Degeneracy::None
-    };
-    (shape, axis)
+    }
+}
+
+/// The principal axis of a point set from its covariance: the eigenvector of the largest
+/// eigenvalue (needed only for collinear sets, so the full decomposition is rare).
+fn principal_axis(cov: [[f64; 3]; 3]) -> [f64; 3] {
+    let (values, vectors) = symmetric_eigen(cov);
+    let best = (0..3).max_by(|&a, &b| values[a].total_cmp(&values[b])).unwrap_or(0);
+    std::array::from_fn(|r| vectors[r][best])
 }
 
 /// The reliability of a raw marker from its distance `d` (metres) to the clean marker,

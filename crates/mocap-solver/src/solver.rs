@@ -38,7 +38,8 @@ use crate::encoders::{ConfigAe, Hierarchy, MotionAe, NetworkSizes, SkeletonAe, S
 use crate::inference::{Aligned, ModelError, Network, ReliabilityNet};
 use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
 use crate::model::{Standardiser, values};
-use crate::normalise::{CleanedSpan, Normalisation, RegistrationInputs, clean_take, register_take};
+use crate::normalise::{CleanedSpan, Normalisation, RegistrationInputs, clean_take, register_take, window_spans};
+use crate::outliers::CleanedWindow;
 use crate::refine::{Body, Refinement, calibrate_body, refine_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
@@ -317,7 +318,10 @@ fn take_windows(
 type RegisteredWindow = (std::ops::Range<usize>, RigidTransform, Vec<Vec3>, Vec<bool>);
 
 /// Outlier handling of both passes over a take (see the module documentation):
-/// `(first frame, windows)`.
+/// `(first frame, windows)`. Outliers are handled once, in the first pass's windows; the
+/// second pass cuts its windows from those cleaned markers, which halves the cost of O2
+/// (two thirds of a whole solve before) for a network input that differs only in which
+/// half-window's statistics judged a cell.
 fn clean_passes(
     markers: &[Vec3],
     valid: &[bool],
@@ -326,15 +330,41 @@ fn clean_passes(
 ) -> Vec<(usize, Vec<CleanedSpan>)> {
     let frames = markers.len() / m;
     let window = normalisation.window;
-    let starts: Vec<usize> = if frames > window { vec![0, window / 2] } else { vec![0] };
-    starts
+    let first = clean_take(markers, valid, m, normalisation);
+    let start = window / 2;
+    if frames <= window || frames - start < window {
+        return vec![(0, first)];
+    }
+    let mut whole = CleanedWindow {
+        markers: vec![Vec3::ZERO; frames * m],
+        valid: vec![false; frames * m],
+        outliers: vec![false; frames * m],
+        filled: vec![false; frames * m],
+        reference_frame: None,
+    };
+    for span in &first {
+        let (c, offset) = (&span.cleaned, span.span.owned.start - span.span.frames.start);
+        let (from, to) = (offset * m..c.markers.len(), span.span.owned.start * m..span.span.owned.end * m);
+        whole.markers[to.clone()].copy_from_slice(&c.markers[from.clone()]);
+        whole.valid[to.clone()].copy_from_slice(&c.valid[from.clone()]);
+        whole.outliers[to.clone()].copy_from_slice(&c.outliers[from.clone()]);
+        whole.filled[to].copy_from_slice(&c.filled[from]);
+    }
+    let second = window_spans(frames - start, window)
         .into_iter()
-        .filter(|&s| frames - s >= window)
-        .map(|start| {
-            let cells = start * m..;
-            (start, clean_take(&markers[cells.clone()], &valid[cells], m, normalisation))
+        .map(|span| {
+            let cells = (start + span.frames.start) * m..(start + span.frames.end) * m;
+            let cleaned = CleanedWindow {
+                markers: whole.markers[cells.clone()].to_vec(),
+                valid: whole.valid[cells.clone()].to_vec(),
+                outliers: whole.outliers[cells.clone()].to_vec(),
+                filled: whole.filled[cells].to_vec(),
+                reference_frame: None,
+            };
+            CleanedSpan { span, cleaned }
         })
-        .collect()
+        .collect();
+    vec![(0, first), (start, second)]
 }
 
 /// Registration of cleaned passes.
@@ -1315,10 +1345,14 @@ impl MocapSolverModel {
         let (skel_std, conf_std) =
             if card.aggregate { (skel_std.repeat_dim(0, n), conf_std.repeat_dim(0, n)) } else { (skel_std, conf_std) };
         let d = decoder.decode(&self.nets, skel_std, conf_std, zm);
-        let (_, positions) = decoder.kinematics(&d);
+        let refinement = &card.refinement;
+        let refined = refinement.iterations > 0;
+        // With one skeleton per take (aggregation) or a fit, joint positions follow from the
+        // final poses; only per-window skeletons need their windows' positions blended.
+        let blend_positions = !(card.aggregate || refined);
+        let local_positions = if blend_positions { values(decoder.kinematics(&d).1) } else { Vec::new() };
         let local = values(d.local.clone());
         let root = values(d.root.clone());
-        let local_positions = values(positions);
         let offsets_all = values(d.offsets.clone());
         let config_all = values(d.config.clone());
 
@@ -1327,7 +1361,7 @@ impl MocapSolverModel {
         let mut rot_acc = vec![glam::Vec4::ZERO; padded * j];
         let mut first_rot: Vec<Option<Quat>> = vec![None; padded * j];
         let mut root_acc = vec![Vec3::ZERO; padded];
-        let mut pos_acc = vec![Vec3::ZERO; padded * j];
+        let mut pos_acc = vec![Vec3::ZERO; if blend_positions { padded * j } else { 0 }];
         let mut w_acc = vec![0.0f32; padded];
         for (wi, (start, transform)) in spans.iter().enumerate() {
             let inverse = transform.inverse();
@@ -1345,8 +1379,10 @@ impl MocapSolverModel {
                     let reference = *first_rot[cell].get_or_insert(q);
                     let q = if reference.dot(q) < 0.0 { -q } else { q };
                     rot_acc[cell] += glam::Vec4::from(q) * w;
-                    let p = &local_positions[(row * j + joint) * 3..(row * j + joint) * 3 + 3];
-                    pos_acc[cell] += inverse.apply(Vec3::new(p[0], p[1], p[2])) * w;
+                    if blend_positions {
+                        let p = &local_positions[(row * j + joint) * 3..(row * j + joint) * 3 + 3];
+                        pos_acc[cell] += inverse.apply(Vec3::new(p[0], p[1], p[2])) * w;
+                    }
                 }
                 root_acc[f] += inverse.apply(Vec3::new(root[row * 3], root[row * 3 + 1], root[row * 3 + 2])) * w;
                 w_acc[f] += w;
@@ -1355,7 +1391,11 @@ impl MocapSolverModel {
         let mut local_rotations: Vec<Quat> =
             rot_acc.iter().take(frames * j).map(|v| Quat::from_vec4(*v).normalize()).collect();
         let mut root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
-        let mut positions: Vec<Vec3> = (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect();
+        let mut positions: Vec<Vec3> = if blend_positions {
+            (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect()
+        } else {
+            Vec::with_capacity(frames * j)
+        };
 
         // The take's skeleton and configuration: the aggregated one, or the mean over windows.
         let mean_rows = |v: &[f32], width: usize| -> Vec<f32> {
@@ -1380,8 +1420,6 @@ impl MocapSolverModel {
                     .collect()
             })
             .collect();
-        let refinement = &card.refinement;
-        let refined = refinement.iterations > 0;
         let (markers, valid) = (&markers[..frames * m], &valid[..frames * m]);
         let parents = &card.joint_parents;
         for round in 0..=if refined { refinement.calibration_rounds } else { 0 } {
@@ -1398,10 +1436,8 @@ impl MocapSolverModel {
         let mut markers_out = Vec::with_capacity(frames * m);
         for f in 0..frames {
             let world = body.world(&local_rotations[f * j..(f + 1) * j], root[f]);
-            if card.aggregate || refined {
-                for (k, (_, p)) in world.iter().enumerate() {
-                    positions[f * j + k] = *p;
-                }
+            if !blend_positions {
+                positions.extend(world.iter().map(|(_, p)| *p));
             }
             global_rotations.extend(world.iter().map(|(r, _)| *r));
             markers_out.extend(configuration.iter().map(|c| skin(c, &world)));
