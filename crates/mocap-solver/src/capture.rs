@@ -219,8 +219,10 @@ impl Model {
         }
         let rate = self.frame_rate();
         let resample = (take.frame_rate - rate).abs() > 1e-6;
-        let at_rate = if resample { take.resampled(rate) } else { take.clone() };
+        let at_rate =
+            if resample { std::borrow::Cow::Owned(take.resampled(rate)) } else { std::borrow::Cow::Borrowed(take) };
         let (markers, valid) = gather(&at_rate, &labels.columns);
+        drop(at_rate);
         let (skeleton, motion, configuration) = match self {
             Model::MocapSolver(s) => s.solve_markers(&markers, &valid)?,
             Model::Holden(h) => {
@@ -228,6 +230,7 @@ impl Model {
                 h.solve_markers(&markers, &valid, smoothing)?
             }
         };
+        drop((markers, valid));
         let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
         fit_frame_count(&mut motion, take.frames);
         let (clean_markers, confidence) = clean_markers(take, &labels.columns, &skeleton, &motion, &configuration);

@@ -170,6 +170,24 @@ pub fn register_take(
     strategy: RegistrationStrategy,
     inputs: RegistrationInputs,
 ) -> Result<Vec<LocalSpan>, MissingReliabilityModel> {
+    let mut normaliser = normaliser(strategy, &inputs)?;
+    Ok(windows
+        .into_iter()
+        .map(|cleaned| {
+            let local = normaliser.normalise(&cleaned.cleaned.markers, &cleaned.cleaned.valid, marker_count);
+            LocalSpan { cleaned, local }
+        })
+        .collect())
+}
+
+/// A normaliser registering one pass of windows, in order, by `strategy`.
+///
+/// # Errors
+/// R2 without a reliability model.
+pub fn normaliser<'m>(
+    strategy: RegistrationStrategy,
+    inputs: &RegistrationInputs<'m>,
+) -> Result<Normaliser<'m>, MissingReliabilityModel> {
     let registration = match strategy {
         RegistrationStrategy::None => Registration::None,
         RegistrationStrategy::FirstFrame => Registration::FirstFrame,
@@ -178,14 +196,7 @@ pub fn register_take(
             threshold: RELIABLE_THRESHOLD,
         },
     };
-    let mut normaliser = Normaliser::new(inputs.layout.clone(), registration);
-    Ok(windows
-        .into_iter()
-        .map(|cleaned| {
-            let local = normaliser.normalise(&cleaned.cleaned.markers, &cleaned.cleaned.valid, marker_count);
-            LocalSpan { cleaned, local }
-        })
-        .collect())
+    Ok(Normaliser::new(inputs.layout.clone(), registration))
 }
 
 /// R2 was asked for without a marker-reliability model (F_MR).

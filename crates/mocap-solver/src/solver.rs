@@ -38,8 +38,10 @@ use crate::encoders::{ConfigAe, Hierarchy, MotionAe, NetworkSizes, SkeletonAe, S
 use crate::inference::{Aligned, ModelError, Network, ReliabilityNet};
 use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
 use crate::model::{Standardiser, values};
-use crate::normalise::{CleanedSpan, Normalisation, RegistrationInputs, clean_take, register_take, window_spans};
-use crate::outliers::CleanedWindow;
+use crate::normalise::{
+    CleanedSpan, Normalisation, RegistrationInputs, WindowSpan, normaliser, register_take, window_spans,
+};
+use crate::outliers::{CleanedWindow, clean_window};
 use crate::refine::{Body, Refinement, calibrate_body, refine_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
@@ -317,54 +319,81 @@ fn take_windows(
 /// local markers and their validity.
 type RegisteredWindow = (std::ops::Range<usize>, RigidTransform, Vec<Vec3>, Vec<bool>);
 
-/// Outlier handling of both passes over a take (see the module documentation):
-/// `(first frame, windows)`. Outliers are handled once, in the first pass's windows; the
-/// second pass cuts its windows from those cleaned markers, which halves the cost of O2
-/// (two thirds of a whole solve before) for a network input that differs only in which
-/// half-window's statistics judged a cell.
+/// The windows of both passes over a take of `frames` frames (see the module
+/// documentation): `(first frame of the pass, its windows relative to it)`.
+fn pass_spans(frames: usize, window: usize) -> Vec<(usize, Vec<WindowSpan>)> {
+    let start = window / 2;
+    let mut passes = vec![(0, window_spans(frames, window))];
+    if frames > window && frames - start >= window {
+        passes.push((start, window_spans(frames - start, window)));
+    }
+    passes
+}
+
+/// The take with its outliers handled once, in the first pass's windows, each window's
+/// result kept for the frames it owns; both passes cut their windows from it. Handling
+/// them once per pass instead cost twice as much (O2 was two thirds of a whole solve) for
+/// network inputs that differ only in which half-window's statistics judged a cell.
+/// Windows are cleaned a chunk at a time, in parallel, so only a chunk's copies exist.
+fn clean_whole_take(markers: &[Vec3], valid: &[bool], m: usize, normalisation: &Normalisation) -> CleanedWindow {
+    let cells = markers.len();
+    let mut whole = CleanedWindow {
+        markers: vec![Vec3::ZERO; cells],
+        valid: vec![false; cells],
+        outliers: vec![false; cells],
+        filled: vec![false; cells],
+        reference_frame: None,
+    };
+    let config = normalisation.outlier_config();
+    for chunk in window_spans(cells / m, normalisation.window).chunks(CHUNK_WINDOWS) {
+        let cleaned: Vec<CleanedWindow> = chunk
+            .par_iter()
+            .map(|span| {
+                let range = span.frames.start * m..span.frames.end * m;
+                clean_window(&markers[range.clone()], &valid[range], m, &config)
+            })
+            .collect();
+        for (span, c) in chunk.iter().zip(cleaned) {
+            let offset = (span.owned.start - span.frames.start) * m;
+            let to = span.owned.start * m..span.owned.end * m;
+            whole.markers[to.clone()].copy_from_slice(&c.markers[offset..]);
+            whole.valid[to.clone()].copy_from_slice(&c.valid[offset..]);
+            whole.outliers[to.clone()].copy_from_slice(&c.outliers[offset..]);
+            whole.filled[to].copy_from_slice(&c.filled[offset..]);
+        }
+    }
+    whole
+}
+
+/// Outlier handling of both passes over a take, as training needs it: `(first frame,
+/// windows)`, every window cut from [`clean_whole_take`].
 fn clean_passes(
     markers: &[Vec3],
     valid: &[bool],
     m: usize,
     normalisation: &Normalisation,
 ) -> Vec<(usize, Vec<CleanedSpan>)> {
-    let frames = markers.len() / m;
-    let window = normalisation.window;
-    let first = clean_take(markers, valid, m, normalisation);
-    let start = window / 2;
-    if frames <= window || frames - start < window {
-        return vec![(0, first)];
-    }
-    let mut whole = CleanedWindow {
-        markers: vec![Vec3::ZERO; frames * m],
-        valid: vec![false; frames * m],
-        outliers: vec![false; frames * m],
-        filled: vec![false; frames * m],
-        reference_frame: None,
-    };
-    for span in &first {
-        let (c, offset) = (&span.cleaned, span.span.owned.start - span.span.frames.start);
-        let (from, to) = (offset * m..c.markers.len(), span.span.owned.start * m..span.span.owned.end * m);
-        whole.markers[to.clone()].copy_from_slice(&c.markers[from.clone()]);
-        whole.valid[to.clone()].copy_from_slice(&c.valid[from.clone()]);
-        whole.outliers[to.clone()].copy_from_slice(&c.outliers[from.clone()]);
-        whole.filled[to].copy_from_slice(&c.filled[from]);
-    }
-    let second = window_spans(frames - start, window)
+    let whole = clean_whole_take(markers, valid, m, normalisation);
+    pass_spans(markers.len() / m, normalisation.window)
         .into_iter()
-        .map(|span| {
-            let cells = (start + span.frames.start) * m..(start + span.frames.end) * m;
-            let cleaned = CleanedWindow {
-                markers: whole.markers[cells.clone()].to_vec(),
-                valid: whole.valid[cells.clone()].to_vec(),
-                outliers: whole.outliers[cells.clone()].to_vec(),
-                filled: whole.filled[cells].to_vec(),
-                reference_frame: None,
-            };
-            CleanedSpan { span, cleaned }
+        .map(|(start, spans)| {
+            let windows = spans
+                .into_iter()
+                .map(|span| {
+                    let cells = (start + span.frames.start) * m..(start + span.frames.end) * m;
+                    let cleaned = CleanedWindow {
+                        markers: whole.markers[cells.clone()].to_vec(),
+                        valid: whole.valid[cells.clone()].to_vec(),
+                        outliers: whole.outliers[cells.clone()].to_vec(),
+                        filled: whole.filled[cells].to_vec(),
+                        reference_frame: None,
+                    };
+                    CleanedSpan { span, cleaned }
+                })
+                .collect();
+            (start, windows)
         })
-        .collect();
-    vec![(0, first), (start, second)]
+        .collect()
 }
 
 /// Registration of cleaned passes.
@@ -1228,6 +1257,25 @@ fn skin_layout_of(set: &TakeSet, shape: &Shape) -> SkinLayout {
     set.takes.first().map(skin_layout).unwrap_or(SkinLayout { slots: shape.slots, joints: vec![], weights: vec![] })
 }
 
+/// A take's poses as solved, at the model's rate: what a capture's animation is made of.
+#[derive(Clone, Debug)]
+pub struct SolvedPoses {
+    /// Joints per frame.
+    pub joints: usize,
+    /// Local rotations (the root's global), frame-major.
+    pub local_rotations: Vec<Quat>,
+    /// Root positions.
+    pub root: Vec<Vec3>,
+    /// The take's skeleton offsets (constant; the mean over windows without aggregation).
+    pub offsets: Vec<Vec3>,
+    /// The marker configuration.
+    pub configuration: Vec<Vec<Influence>>,
+    /// Without aggregation and without the fit, each window's own skeleton posed and
+    /// blended: global joint positions, frame-major. `None` when one skeleton poses the
+    /// whole take.
+    pub window_positions: Option<Vec<Vec3>>,
+}
+
 /// A take solved frame by frame, global, at the model's rate.
 #[derive(Clone, Debug)]
 pub struct SolvedFrames {
@@ -1250,6 +1298,13 @@ pub struct SolvedFrames {
     pub markers: Vec<Vec3>,
 }
 
+/// Windows are registered, encoded and decoded this many at a time, so that an hour-long
+/// take holds a few megabytes of network inputs and outputs at once, not gigabytes.
+const CHUNK_WINDOWS: usize = 1024;
+
+/// Windows per network batch.
+const BATCH_WINDOWS: usize = 128;
+
 impl MocapSolverModel {
     /// Solves markers gathered in the model's order at the model's rate (frame-major,
     /// invalid where unseen) into a skeleton, its motion and the marker configuration.
@@ -1261,7 +1316,7 @@ impl MocapSolverModel {
         markers: &[Vec3],
         valid: &[bool],
     ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
-        let solved = self.solve_frames(markers, valid)?;
+        let solved = self.solve_poses(markers, valid)?;
         let joints = self
             .card
             .joint_names
@@ -1280,11 +1335,42 @@ impl MocapSolverModel {
         Ok((skeleton, motion, solved.configuration))
     }
 
-    /// Solves markers into blended per-frame transforms (see the module documentation).
+    /// [`MocapSolverModel::solve_poses`] with every frame's global joints and skinned
+    /// markers worked out (for evaluation).
     ///
     /// # Errors
     /// If the shapes do not fit the model.
     pub fn solve_frames(&self, markers: &[Vec3], valid: &[bool]) -> Result<SolvedFrames, ModelError> {
+        let solved = self.solve_poses(markers, valid)?;
+        let (j, frames) = (solved.joints, solved.root.len());
+        let body =
+            Body { parents: &self.card.joint_parents, offsets: &solved.offsets, configuration: &solved.configuration };
+        let mut global_rotations = Vec::with_capacity(frames * j);
+        let mut positions = Vec::with_capacity(frames * j);
+        let mut markers_out = Vec::with_capacity(frames * solved.configuration.len());
+        for f in 0..frames {
+            let world = body.world(&solved.local_rotations[f * j..(f + 1) * j], solved.root[f]);
+            global_rotations.extend(world.iter().map(|(r, _)| *r));
+            positions.extend(world.iter().map(|(_, p)| *p));
+            markers_out.extend(solved.configuration.iter().map(|c| skin(c, &world)));
+        }
+        Ok(SolvedFrames {
+            joints: j,
+            positions: solved.window_positions.unwrap_or(positions),
+            local_rotations: solved.local_rotations,
+            root: solved.root,
+            offsets: solved.offsets,
+            configuration: solved.configuration,
+            global_rotations,
+            markers: markers_out,
+        })
+    }
+
+    /// Solves markers into blended per-frame poses (see the module documentation).
+    ///
+    /// # Errors
+    /// If the shapes do not fit the model.
+    pub fn solve_poses(&self, markers: &[Vec3], valid: &[bool]) -> Result<SolvedPoses, ModelError> {
         let card = &self.card;
         let shape = card.shape();
         let (m, j, t) = (shape.markers, shape.joints, shape.window);
@@ -1312,110 +1398,136 @@ impl MocapSolverModel {
         let layout = card.layout();
         let inputs =
             RegistrationInputs { layout: &layout, reliability: Some(&self.reliability as &dyn ReliabilityModel) };
+        let CleanedWindow { markers: cleaned, valid: cleaned_valid, .. } =
+            clean_whole_take(&markers, &valid, m, &card.normalisation);
+        let device = &self.device;
+        let width = shape.input_width();
+
+        // Codes of every window, pass by pass, registered and encoded a chunk at a time.
         let mut spans: Vec<(usize, RigidTransform)> = Vec::new();
-        let mut features = Vec::new();
-        let cleaned = clean_passes(&markers, &valid, m, &card.normalisation);
-        for (start, windows) in register_passes(cleaned, m, &card.normalisation, inputs)? {
-            for (range, transform, local, v) in windows {
-                spans.push((start + range.start, transform));
-                features.extend(window_input(&local, &v));
+        let mut batches: Vec<(Tensor<2>, Tensor<2>, Tensor<2>)> = Vec::new();
+        for (start, windows) in pass_spans(padded, t) {
+            let mut normaliser = normaliser(card.normalisation.registration, &inputs)
+                .map_err(|e| ModelError::Incompatible(e.to_string()))?;
+            for chunk in windows.chunks(CHUNK_WINDOWS) {
+                let mut features = Vec::with_capacity(chunk.len() * width);
+                for span in chunk {
+                    let cells = (start + span.frames.start) * m..(start + span.frames.end) * m;
+                    let local = normaliser.normalise(&cleaned[cells.clone()], &cleaned_valid[cells.clone()], m);
+                    spans.push((start + span.frames.start, local.transform));
+                    features.extend(window_input(&local.markers, &cleaned_valid[cells]));
+                }
+                card.standardisers.input.apply(&mut features);
+                // A feature (a validity flag) nearly constant in training standardises to
+                // hundreds of deviations when it flips at run time: bound what the network
+                // can be shown.
+                features.iter_mut().for_each(|v| *v = v.clamp(-INPUT_BOUND, INPUT_BOUND));
+                for batch in features.chunks(BATCH_WINDOWS * width) {
+                    let rows = batch.len() / width;
+                    let x = Tensor::<2>::from_data(TensorData::new(batch.to_vec(), [rows, width]), device);
+                    batches.push(self.nets.solver.forward(x));
+                }
             }
         }
-        card.standardisers.input.apply(&mut features);
-        // A feature (a validity flag) nearly constant in training standardises to hundreds
-        // of deviations when it flips at run time: bound what the network can be shown.
-        features.iter_mut().for_each(|v| *v = v.clamp(-INPUT_BOUND, INPUT_BOUND));
-        let device = &self.device;
-        let decoder = Decoder::new(&shape, card.direct, &card.standardisers, device);
+        drop((cleaned, cleaned_valid));
         let n = spans.len();
-        let width = shape.input_width();
-        // Codes of every window, in batches.
-        let (mut zs, mut zc, mut zm) = (Vec::new(), Vec::new(), Vec::new());
-        for chunk in features.chunks(128 * width) {
-            let rows = chunk.len() / width;
-            let x = Tensor::<2>::from_data(TensorData::new(chunk.to_vec(), [rows, width]), device);
-            let (a, b, c) = self.nets.solver.forward(x);
-            zs.push(a);
-            zc.push(b);
-            zm.push(c);
-        }
-        let (zs, zc, zm) = (Tensor::cat(zs, 0), Tensor::cat(zc, 0), Tensor::cat(zm, 0));
-        let (zs, zc) = if card.aggregate { (median_rows(zs, n), median_rows(zc, n)) } else { (zs, zc) };
-        let (skel_std, conf_std) = decoder.static_parts(&self.nets, zs, zc);
-        let (skel_std, conf_std) =
-            if card.aggregate { (skel_std.repeat_dim(0, n), conf_std.repeat_dim(0, n)) } else { (skel_std, conf_std) };
-        let d = decoder.decode(&self.nets, skel_std, conf_std, zm);
+        let decoder = Decoder::new(&shape, card.direct, &card.standardisers, device);
+        // With aggregation, one skeleton and configuration for the take: the per-dimension
+        // median of every window's codes, decoded once.
+        let aggregated = card.aggregate.then(|| {
+            let zs = Tensor::cat(batches.iter().map(|b| b.0.clone()).collect(), 0);
+            let zc = Tensor::cat(batches.iter().map(|b| b.1.clone()).collect(), 0);
+            decoder.static_parts(&self.nets, median_rows(zs, n), median_rows(zc, n))
+        });
         let refinement = &card.refinement;
         let refined = refinement.iterations > 0;
-        // With one skeleton per take (aggregation) or a fit, joint positions follow from the
-        // final poses; only per-window skeletons need their windows' positions blended.
+        // With one skeleton per take or a fit, joint positions follow from the final poses;
+        // only per-window skeletons need their windows' positions blended.
         let blend_positions = !(card.aggregate || refined);
-        let local_positions = if blend_positions { values(decoder.kinematics(&d).1) } else { Vec::new() };
-        let local = values(d.local.clone());
-        let root = values(d.root.clone());
-        let offsets_all = values(d.offsets.clone());
-        let config_all = values(d.config.clone());
 
-        // Blend windows in global coordinates.
+        // Decode and blend windows in global coordinates, a chunk at a time. A rotation
+        // joins its frame's sum on the sum's side of the quaternion double cover.
         let weight = |k: usize| (k.min(t - 1 - k) + 1) as f32;
         let mut rot_acc = vec![glam::Vec4::ZERO; padded * j];
-        let mut first_rot: Vec<Option<Quat>> = vec![None; padded * j];
         let mut root_acc = vec![Vec3::ZERO; padded];
         let mut pos_acc = vec![Vec3::ZERO; if blend_positions { padded * j } else { 0 }];
         let mut w_acc = vec![0.0f32; padded];
-        for (wi, (start, transform)) in spans.iter().enumerate() {
-            let inverse = transform.inverse();
-            for k in 0..t {
-                let f = start + k;
-                let w = weight(k);
-                let row = wi * t + k;
-                for joint in 0..j {
-                    let q4 = &local[(row * j + joint) * 4..(row * j + joint) * 4 + 4];
-                    let mut q = Quat::from_xyzw(q4[0], q4[1], q4[2], q4[3]).normalize();
-                    if joint == 0 {
-                        q = inverse.apply_rotation(q);
-                    }
-                    let cell = f * j + joint;
-                    let reference = *first_rot[cell].get_or_insert(q);
-                    let q = if reference.dot(q) < 0.0 { -q } else { q };
-                    rot_acc[cell] += glam::Vec4::from(q) * w;
-                    if blend_positions {
-                        let p = &local_positions[(row * j + joint) * 3..(row * j + joint) * 3 + 3];
-                        pos_acc[cell] += inverse.apply(Vec3::new(p[0], p[1], p[2])) * w;
-                    }
+        let (offset_width, config_width) = (3 * j, 3 * m * shape.slots);
+        let (mut offset_sum, mut config_sum) = (vec![0.0f32; offset_width], vec![0.0f32; config_width]);
+        let per_chunk = CHUNK_WINDOWS.div_ceil(BATCH_WINDOWS);
+        let mut first_window = 0;
+        for group in batches.chunks(per_chunk) {
+            let zm = Tensor::cat(group.iter().map(|b| b.2.clone()).collect(), 0);
+            let rows = zm.dims()[0];
+            let (skel_std, conf_std) = match &aggregated {
+                Some((skel, conf)) => (skel.clone().repeat_dim(0, rows), conf.clone().repeat_dim(0, rows)),
+                None => decoder.static_parts(
+                    &self.nets,
+                    Tensor::cat(group.iter().map(|b| b.0.clone()).collect(), 0),
+                    Tensor::cat(group.iter().map(|b| b.1.clone()).collect(), 0),
+                ),
+            };
+            let d = decoder.decode(&self.nets, skel_std, conf_std, zm);
+            let local_positions = if blend_positions { values(decoder.kinematics(&d).1) } else { Vec::new() };
+            let local = values(d.local.clone());
+            let root = values(d.root.clone());
+            for (sum, row) in
+                [(&mut offset_sum, values(d.offsets.clone())), (&mut config_sum, values(d.config.clone()))]
+            {
+                let width = sum.len();
+                for (k, v) in row.iter().enumerate() {
+                    sum[k % width] += v;
                 }
-                root_acc[f] += inverse.apply(Vec3::new(root[row * 3], root[row * 3 + 1], root[row * 3 + 2])) * w;
-                w_acc[f] += w;
             }
+            for (wi, (start, transform)) in spans[first_window..first_window + rows].iter().enumerate() {
+                let inverse = transform.inverse();
+                for k in 0..t {
+                    let f = start + k;
+                    let w = weight(k);
+                    let row = wi * t + k;
+                    for joint in 0..j {
+                        let q4 = &local[(row * j + joint) * 4..(row * j + joint) * 4 + 4];
+                        let mut q = Quat::from_xyzw(q4[0], q4[1], q4[2], q4[3]).normalize();
+                        if joint == 0 {
+                            q = inverse.apply_rotation(q);
+                        }
+                        let cell = f * j + joint;
+                        let q = glam::Vec4::from(q);
+                        let side = if rot_acc[cell].dot(q) < 0.0 { -w } else { w };
+                        rot_acc[cell] += q * side;
+                        if blend_positions {
+                            let p = &local_positions[(row * j + joint) * 3..(row * j + joint) * 3 + 3];
+                            pos_acc[cell] += inverse.apply(Vec3::new(p[0], p[1], p[2])) * w;
+                        }
+                    }
+                    root_acc[f] += inverse.apply(Vec3::new(root[row * 3], root[row * 3 + 1], root[row * 3 + 2])) * w;
+                    w_acc[f] += w;
+                }
+            }
+            first_window += rows;
         }
+        drop(batches);
         let mut local_rotations: Vec<Quat> =
             rot_acc.iter().take(frames * j).map(|v| Quat::from_vec4(*v).normalize()).collect();
+        drop(rot_acc);
         let mut root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
-        let mut positions: Vec<Vec3> = if blend_positions {
-            (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect()
-        } else {
-            Vec::with_capacity(frames * j)
-        };
+        let window_positions = blend_positions
+            .then(|| (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect::<Vec<Vec3>>());
 
         // The take's skeleton and configuration: the aggregated one, or the mean over windows.
-        let mean_rows = |v: &[f32], width: usize| -> Vec<f32> {
-            (0..width).map(|k| v.iter().skip(k).step_by(width).sum::<f32>() / n as f32).collect()
-        };
-        let off = mean_rows(&offsets_all, 3 * j);
-        let mut offsets: Vec<Vec3> = off.chunks(3).map(|c| Vec3::new(c[0], c[1], c[2])).collect();
+        let mean =
+            |sum: &[f32]| -> Vec<Vec3> { sum.chunks(3).map(|c| Vec3::new(c[0], c[1], c[2]) / n as f32).collect() };
+        let mut offsets = mean(&offset_sum);
         offsets[0] = Vec3::ZERO;
-        let conf = mean_rows(&config_all, 3 * m * shape.slots);
+        let conf = mean(&config_sum);
         let mut configuration: Vec<Vec<Influence>> = (0..m)
             .map(|marker| {
                 (0..shape.slots)
                     .filter(|&k| card.skin.weights[marker * shape.slots + k] > 0.0)
-                    .map(|k| {
-                        let c = &conf[(marker * shape.slots + k) * 3..(marker * shape.slots + k) * 3 + 3];
-                        Influence {
-                            joint: card.skin.joints[marker * shape.slots + k],
-                            weight: card.skin.weights[marker * shape.slots + k],
-                            offset: Vec3::new(c[0], c[1], c[2]),
-                        }
+                    .map(|k| Influence {
+                        joint: card.skin.joints[marker * shape.slots + k],
+                        weight: card.skin.weights[marker * shape.slots + k],
+                        offset: conf[marker * shape.slots + k],
                     })
                     .collect()
             })
@@ -1430,28 +1542,7 @@ impl MocapSolverModel {
             let body = Body { parents, offsets: &offsets, configuration: &configuration };
             refine_take(&body, &mut local_rotations, &mut root, markers, valid, refinement);
         }
-        let body = Body { parents, offsets: &offsets, configuration: &configuration };
-        // With one skeleton per take, positions follow from it exactly.
-        let mut global_rotations = Vec::with_capacity(frames * j);
-        let mut markers_out = Vec::with_capacity(frames * m);
-        for f in 0..frames {
-            let world = body.world(&local_rotations[f * j..(f + 1) * j], root[f]);
-            if !blend_positions {
-                positions.extend(world.iter().map(|(_, p)| *p));
-            }
-            global_rotations.extend(world.iter().map(|(r, _)| *r));
-            markers_out.extend(configuration.iter().map(|c| skin(c, &world)));
-        }
-        Ok(SolvedFrames {
-            joints: j,
-            local_rotations,
-            root,
-            offsets,
-            configuration,
-            global_rotations,
-            positions,
-            markers: markers_out,
-        })
+        Ok(SolvedPoses { joints: j, local_rotations, root, offsets, configuration, window_positions })
     }
 }
 

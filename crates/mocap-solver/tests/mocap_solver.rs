@@ -32,9 +32,13 @@ fn recipe() -> SolverTraining {
     }
 }
 
+/// The mean of the last third of the logged losses is below that of the first third: a
+/// few dozen steps of small batches are noisy (and training threads add sums in any order),
+/// so single log points may go either way.
 fn decreased(losses: &[(usize, f32)]) -> bool {
-    let (first, last) = (losses[0].1, losses[losses.len() - 1].1);
-    last < first
+    let third = (losses.len() / 3).max(1);
+    let mean = |l: &[(usize, f32)]| l.iter().map(|x| x.1).sum::<f32>() / l.len() as f32;
+    mean(&losses[losses.len() - third..]) < mean(&losses[..third])
 }
 
 #[test]
