@@ -17,17 +17,30 @@ const ZERO: Block = [[0.0; 3]; 3];
 const NONE: u32 = u32::MAX;
 
 /// Which blocks of a symmetric block matrix can be non-zero, with the elimination order and
-/// the fill-in of its factorisation worked out once.
+/// the fill-in of its factorisation worked out once, down to the list of block updates the
+/// factorisation makes.
 #[derive(Clone, Debug)]
 pub struct BlockPattern {
     /// Elimination position of each block row.
     position: Vec<usize>,
-    /// For each position, the positions below it with a non-zero block in its column.
-    below: Vec<Vec<usize>>,
     /// Slot of block (row, column) in the factor's storage, row-major over positions,
     /// lower triangle (`row >= column`) only; [`NONE`] where the block stays zero.
     slot: Vec<u32>,
     slots: usize,
+    /// Per position `k`: the slot of its diagonal block, and the positions below it with a
+    /// non-zero block in its column, with those blocks' slots.
+    columns: Vec<(u32, Vec<(usize, u32)>)>,
+    /// Per position `k`: `(target, a, b)` slots of the updates `L[i][r] -= L[i][k] L[r][k]ᵀ`
+    /// its elimination makes.
+    updates: Vec<Vec<(u32, u32, u32)>>,
+}
+
+/// Where a block `(a, b)` of `H` is stored: its slot, and whether it is stored transposed
+/// (`b` eliminated after `a`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Coupling {
+    slot: u32,
+    transposed: bool,
 }
 
 impl BlockPattern {
@@ -71,15 +84,33 @@ impl BlockPattern {
             slot[cell] = slots as u32;
             slots += 1;
         }
-        BlockPattern { position, below, slot, slots }
+        let at = |row: usize, column: usize| slot[row * blocks + column];
+        let columns = (0..blocks).map(|k| (at(k, k), below[k].iter().map(|&i| (i, at(i, k))).collect())).collect();
+        let updates = (0..blocks)
+            .map(|k| {
+                let rows = &below[k];
+                let mut list = Vec::with_capacity(rows.len() * (rows.len() + 1) / 2);
+                for (x, &i) in rows.iter().enumerate() {
+                    for &r in &rows[..=x] {
+                        list.push((at(i, r), at(i, k), at(r, k)));
+                    }
+                }
+                list
+            })
+            .collect();
+        BlockPattern { position, slot, slots, columns, updates }
+    }
+
+    /// Where block `(a, b)` is stored, if the pattern couples the two.
+    pub fn coupling(&self, a: usize, b: usize) -> Option<Coupling> {
+        let (pa, pb) = (self.position[a], self.position[b]);
+        let (row, column) = (pa.max(pb), pa.min(pb));
+        let slot = self.slot[row * self.blocks() + column];
+        (slot != NONE).then_some(Coupling { slot, transposed: pa < pb })
     }
 
     fn blocks(&self) -> usize {
         self.position.len()
-    }
-
-    fn slot(&self, row: usize, column: usize) -> usize {
-        self.slot[row * self.blocks() + column] as usize
     }
 }
 
@@ -103,15 +134,28 @@ impl<'p> BlockSystem<'p> {
     ///
     /// # Panics
     /// If they are not.
-    pub fn add(&mut self, a: usize, b: usize, block: &Block) {
-        let (pa, pb) = (self.pattern.position[a], self.pattern.position[b]);
-        let (row, column, transpose) = if pa >= pb { (pa, pb, false) } else { (pb, pa, true) };
-        let slot = self.pattern.slot(row, column);
-        assert!(slot != NONE as usize, "blocks {a} and {b} are not coupled in the pattern");
-        let target = &mut self.matrix[slot];
-        for r in 0..3 {
-            for c in 0..3 {
-                target[r][c] += if transpose { block[c][r] } else { block[r][c] };
+    #[cfg(test)]
+    fn add(&mut self, a: usize, b: usize, block: &Block) {
+        let coupling = self.pattern.coupling(a, b);
+        let coupling = coupling.unwrap_or_else(|| panic!("blocks {a} and {b} are not coupled in the pattern"));
+        self.add_coupled(coupling, block);
+    }
+
+    /// Adds `block` to the block `coupling` names (from [`BlockPattern::coupling`], for
+    /// callers that add to the same blocks many times).
+    pub fn add_coupled(&mut self, coupling: Coupling, block: &Block) {
+        let target = &mut self.matrix[coupling.slot as usize];
+        if coupling.transposed {
+            for r in 0..3 {
+                for c in 0..3 {
+                    target[r][c] += block[c][r];
+                }
+            }
+        } else {
+            for r in 0..3 {
+                for c in 0..3 {
+                    target[r][c] += block[r][c];
+                }
             }
         }
     }
@@ -119,7 +163,7 @@ impl<'p> BlockSystem<'p> {
     /// Adds `value` to the diagonal entries of block `a`.
     pub fn add_diagonal(&mut self, a: usize, value: [f64; 3]) {
         let p = self.pattern.position[a];
-        let target = &mut self.matrix[self.pattern.slot(p, p)];
+        let target = &mut self.matrix[self.pattern.columns[p].0 as usize];
         for k in 0..3 {
             target[k][k] += value[k];
         }
@@ -138,24 +182,21 @@ impl<'p> BlockSystem<'p> {
     pub fn solve(mut self) -> Option<Vec<[f64; 3]>> {
         let pattern = self.pattern;
         let n = pattern.blocks();
+        let m = &mut self.matrix;
         // Right-looking block Cholesky: H = L Lᵀ, in place.
         for k in 0..n {
-            let diagonal = pattern.slot(k, k);
-            let l = cholesky3(&self.matrix[diagonal])?;
-            self.matrix[diagonal] = l;
-            for &i in &pattern.below[k] {
-                let s = pattern.slot(i, k);
-                self.matrix[s] = solve_right_transposed(&self.matrix[s], &l);
+            let (diagonal, column) = &pattern.columns[k];
+            let l = cholesky3(&m[*diagonal as usize])?;
+            m[*diagonal as usize] = l;
+            for &(_, s) in column {
+                m[s as usize] = solve_right_transposed(&m[s as usize], &l);
             }
-            for (x, &i) in pattern.below[k].iter().enumerate() {
-                let lik = self.matrix[pattern.slot(i, k)];
-                for &r in &pattern.below[k][..=x] {
-                    let lrk = self.matrix[pattern.slot(r, k)];
-                    let target = &mut self.matrix[pattern.slot(i, r)];
-                    for a in 0..3 {
-                        for b in 0..3 {
-                            target[a][b] -= lik[a][0] * lrk[b][0] + lik[a][1] * lrk[b][1] + lik[a][2] * lrk[b][2];
-                        }
+            for &(target, a, b) in &pattern.updates[k] {
+                let (lik, lrk) = (m[a as usize], m[b as usize]);
+                let t = &mut m[target as usize];
+                for p in 0..3 {
+                    for q in 0..3 {
+                        t[p][q] -= lik[p][0] * lrk[q][0] + lik[p][1] * lrk[q][1] + lik[p][2] * lrk[q][2];
                     }
                 }
             }
@@ -163,9 +204,10 @@ impl<'p> BlockSystem<'p> {
         // L y = g, forward.
         let mut y = self.rhs;
         for k in 0..n {
-            y[k] = forward3(&self.matrix[pattern.slot(k, k)], y[k]);
-            for &i in &pattern.below[k] {
-                let lik = &self.matrix[pattern.slot(i, k)];
+            let (diagonal, column) = &pattern.columns[k];
+            y[k] = forward3(&m[*diagonal as usize], y[k]);
+            for &(i, s) in column {
+                let lik = &m[s as usize];
                 for a in 0..3 {
                     y[i][a] -= lik[a][0] * y[k][0] + lik[a][1] * y[k][1] + lik[a][2] * y[k][2];
                 }
@@ -173,14 +215,15 @@ impl<'p> BlockSystem<'p> {
         }
         // Lᵀ x = y, backward.
         for k in (0..n).rev() {
+            let (diagonal, column) = &pattern.columns[k];
             let mut v = y[k];
-            for &i in &pattern.below[k] {
-                let lik = &self.matrix[pattern.slot(i, k)];
+            for &(i, s) in column {
+                let lik = &m[s as usize];
                 for a in 0..3 {
                     v[a] -= lik[0][a] * y[i][0] + lik[1][a] * y[i][1] + lik[2][a] * y[i][2];
                 }
             }
-            y[k] = backward3(&self.matrix[pattern.slot(k, k)], v);
+            y[k] = backward3(&m[*diagonal as usize], v);
         }
         Some(pattern.position.iter().map(|&p| y[p]).collect())
     }
@@ -311,7 +354,11 @@ mod tests {
             }
         }
         // Blocks 2 and 4 share only the root: no fill between them.
-        assert_eq!(pattern.slot(pattern.position[2], pattern.position[4]), NONE as usize);
+        assert_eq!(pattern.coupling(2, 4), None);
+        assert!(
+            pattern.coupling(4, 0).is_some_and(|c| c.transposed)
+                && pattern.coupling(0, 4).is_some_and(|c| !c.transposed)
+        );
     }
 
     #[test]

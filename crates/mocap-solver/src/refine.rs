@@ -18,7 +18,7 @@ The unknowns of a frame are a small rotation `w_a` of every joint in its own fra
 `-[x - p_a]_x G_a`, summed over the marker's skinning joints and their ancestors.
 */
 
-use crate::normal_equations::{BlockPattern, BlockSystem};
+use crate::normal_equations::{BlockPattern, BlockSystem, Coupling};
 use glam::{DVec3, Mat3, Quat, Vec3};
 use mocap_synth::markerset::Influence;
 use nalgebra::{DMatrix, DVector};
@@ -118,9 +118,10 @@ pub fn refine_take(
     let (j, m) = (body.parents.len(), body.configuration.len());
     let chains = body.chains();
     let pattern = body.fit_pattern(&chains);
+    let plans: Vec<MarkerPlan> = body.configuration.iter().map(|c| MarkerPlan::new(c, &chains, &pattern, j)).collect();
     local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
         let cells = f * m..(f + 1) * m;
-        refine_frame(body, &chains, &pattern, local, root, &markers[cells.clone()], &valid[cells], settings);
+        refine_frame(body, &plans, &pattern, local, root, &markers[cells.clone()], &valid[cells], settings);
     });
 }
 
@@ -255,10 +256,59 @@ fn accumulate_dense(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize
 }
 
 /// One frame's fit; see the module documentation.
+/// Which unknowns one marker's observation touches, and where their blocks are stored:
+/// worked out once per take, used every iteration of every frame.
+struct MarkerPlan {
+    /// The joints that move the marker: its influences' chains, united.
+    joints: Vec<usize>,
+    /// Per influence, the indices into `joints` of its chain.
+    chains: Vec<Vec<usize>>,
+    /// The root translation's unknown block, and its own block of `H`.
+    translation_block: usize,
+    translation: Coupling,
+    /// Per joint, its block with the translation.
+    with_translation: Vec<Coupling>,
+    /// Per pair of joints `(x, y)`, `y <= x`, row by row: their block.
+    pairs: Vec<Coupling>,
+}
+
+impl MarkerPlan {
+    fn new(influences: &[Influence], chains: &[Vec<usize>], pattern: &BlockPattern, translation: usize) -> MarkerPlan {
+        let mut joints: Vec<usize> = Vec::new();
+        let chains: Vec<Vec<usize>> = influences
+            .iter()
+            .map(|influence| {
+                chains[influence.joint]
+                    .iter()
+                    .map(|&a| {
+                        joints.iter().position(|&b| b == a).unwrap_or_else(|| {
+                            joints.push(a);
+                            joints.len() - 1
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        // `fit_pattern` couples every pair of these joints and the translation.
+        let coupled =
+            |a: usize, b: usize| pattern.coupling(a, b).expect("the fit's pattern couples a marker's unknowns");
+        let pairs =
+            (0..joints.len()).flat_map(|x| (0..=x).map(move |y| (x, y))).map(|(x, y)| coupled(joints[x], joints[y]));
+        MarkerPlan {
+            translation_block: translation,
+            translation: coupled(translation, translation),
+            with_translation: joints.iter().map(|&a| coupled(a, translation)).collect(),
+            pairs: pairs.collect(),
+            chains,
+            joints,
+        }
+    }
+}
+
 #[allow(clippy::too_many_arguments)]
 fn refine_frame(
     body: &Body,
-    chains: &[Vec<usize>],
+    plans: &[MarkerPlan],
     pattern: &BlockPattern,
     local: &mut [Quat],
     root: &mut Vec3,
@@ -269,7 +319,7 @@ fn refine_frame(
     let j = local.len();
     let network = local.to_vec();
     // A marker's Jacobian: `skew(u_a)` per joint `a` above it (see `add_marker`).
-    let mut axes: Vec<(usize, DVec3)> = Vec::with_capacity(24);
+    let mut axes: Vec<DVec3> = Vec::with_capacity(24);
     let mut residuals: Vec<(usize, Vec3, f32)> = Vec::with_capacity(observed.len());
     for _ in 0..settings.iterations {
         let world = body.world(local, *root);
@@ -296,19 +346,17 @@ fn refine_frame(
                 continue;
             }
             let weight = f64::from(if length <= huber { 1.0 } else { huber / length });
+            let plan = &plans[i];
             axes.clear();
-            for influence in &body.configuration[i] {
+            axes.resize(plan.joints.len(), DVec3::ZERO);
+            for (influence, chain) in body.configuration[i].iter().zip(&plan.chains) {
                 let (rotation, position) = world[influence.joint];
                 let x = rotation * influence.offset + position;
-                for &a in &chains[influence.joint] {
-                    let u = ((world[a].1 - x) * influence.weight).as_dvec3();
-                    match axes.iter_mut().find(|(b, _)| *b == a) {
-                        Some((_, v)) => *v += u,
-                        None => axes.push((a, u)),
-                    }
+                for &k in chain {
+                    axes[k] += ((world[plan.joints[k]].1 - x) * influence.weight).as_dvec3();
                 }
             }
-            add_marker(&mut system, &axes, j, r.as_dvec3(), weight);
+            add_marker(&mut system, plan, &axes, r.as_dvec3(), weight);
         }
         // The prior: each joint's rotation away from the network's, as a rotation vector
         // (isotropic, so the same in world axes).
@@ -336,22 +384,25 @@ fn refine_frame(
 
 /// Adds one marker's normal equations. Turning joint `a` about the world axis `ω` moves a
 /// skinned point `x` by `ω × (x - p_a)`: the block is `skew(u_a)` with `u_a` the
-/// weight-summed `p_a - x` of the marker's influences below `a`, and the translation's is
-/// the identity. Blocks of skew matrices multiply in closed form,
-/// `skew(u)ᵀ skew(v) = (u·v) I - v uᵀ`, a fraction of a general 3x3 product.
-fn add_marker(system: &mut BlockSystem, axes: &[(usize, DVec3)], translation: usize, r: DVec3, weight: f64) {
+/// weight-summed `p_a - x` of the marker's influences below `a` (`axes`, in the order of
+/// the plan's joints), and the translation's is the identity. Blocks of skew matrices
+/// multiply in closed form, `skew(u)ᵀ skew(v) = (u·v) I - v uᵀ`, a fraction of a general
+/// 3x3 product.
+fn add_marker(system: &mut BlockSystem, plan: &MarkerPlan, axes: &[DVec3], r: DVec3, weight: f64) {
     let skew_rows = |u: DVec3| [[0.0, -u.z, u.y], [u.z, 0.0, -u.x], [-u.y, u.x, 0.0]];
-    system.add_rhs(translation, (r * weight).to_array());
-    system.add(translation, translation, &[[weight, 0.0, 0.0], [0.0, weight, 0.0], [0.0, 0.0, weight]]);
-    for (x, &(a, u)) in axes.iter().enumerate() {
+    system.add_rhs(plan.translation_block, (r * weight).to_array());
+    system.add_coupled(plan.translation, &[[weight, 0.0, 0.0], [0.0, weight, 0.0], [0.0, 0.0, weight]]);
+    let mut pairs = plan.pairs.iter();
+    for (x, (&a, &u)) in plan.joints.iter().zip(axes).enumerate() {
         system.add_rhs(a, (r.cross(u) * weight).to_array());
         // skew(u)ᵀ I.
-        system.add(a, translation, &skew_rows(-u * weight));
-        for &(b, v) in &axes[..=x] {
-            let (uw, dot) = (u * weight, u.dot(v) * weight);
+        system.add_coupled(plan.with_translation[x], &skew_rows(-u * weight));
+        let uw = u * weight;
+        for (&v, coupling) in axes[..=x].iter().zip(&mut pairs) {
+            let dot = uw.dot(v);
             let block: [[f64; 3]; 3] =
                 std::array::from_fn(|p| std::array::from_fn(|q| if p == q { dot } else { 0.0 } - v[p] * uw[q]));
-            system.add(a, b, &block);
+            system.add_coupled(*coupling, &block);
         }
     }
 }

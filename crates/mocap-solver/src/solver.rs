@@ -1305,6 +1305,10 @@ const CHUNK_WINDOWS: usize = 1024;
 /// Windows per network batch.
 const BATCH_WINDOWS: usize = 128;
 
+/// One pass's windows, registered and encoded: each window's first frame and
+/// registration, and the solver's codes (skeleton, configuration, motion) by batch.
+type EncodedPass = (Vec<(usize, RigidTransform)>, Vec<(Tensor<2>, Tensor<2>, Tensor<2>)>);
+
 impl MocapSolverModel {
     /// Solves markers gathered in the model's order at the model's rate (frame-major,
     /// invalid where unseen) into a skeleton, its motion and the marker configuration.
@@ -1403,12 +1407,12 @@ impl MocapSolverModel {
         let device = &self.device;
         let width = shape.input_width();
 
-        // Codes of every window, pass by pass, registered and encoded a chunk at a time.
-        let mut spans: Vec<(usize, RigidTransform)> = Vec::new();
-        let mut batches: Vec<(Tensor<2>, Tensor<2>, Tensor<2>)> = Vec::new();
-        for (start, windows) in pass_spans(padded, t) {
+        // Codes of every window, registered and encoded a chunk at a time. The two passes
+        // register independently (each follows its own previous window): one per core.
+        let encode_pass = |(start, windows): (usize, Vec<WindowSpan>)| -> Result<EncodedPass, ModelError> {
             let mut normaliser = normaliser(card.normalisation.registration, &inputs)
                 .map_err(|e| ModelError::Incompatible(e.to_string()))?;
+            let (mut spans, mut batches) = (Vec::with_capacity(windows.len()), Vec::new());
             for chunk in windows.chunks(CHUNK_WINDOWS) {
                 let mut features = Vec::with_capacity(chunk.len() * width);
                 for span in chunk {
@@ -1428,6 +1432,14 @@ impl MocapSolverModel {
                     batches.push(self.nets.solver.forward(x));
                 }
             }
+            Ok((spans, batches))
+        };
+        let encoded: Vec<EncodedPass> =
+            pass_spans(padded, t).into_par_iter().map(encode_pass).collect::<Result<_, _>>()?;
+        let (mut spans, mut batches) = (Vec::new(), Vec::new());
+        for (s, b) in encoded {
+            spans.extend(s);
+            batches.extend(b);
         }
         drop((cleaned, cleaned_valid));
         let n = spans.len();
