@@ -387,10 +387,16 @@ impl<'a> Window<'a> {
         let misses = |fit: &RigidFit| -> Vec<f32> {
             source.iter().zip(&dest).map(|(&s, &d)| fit.transform.apply(s).distance(d)).collect()
         };
+        // Neighbours beyond about 0.75 m move the fit by less than a micrometre but cost as
+        // much as near ones, and would use up the trims below: the fits leave them out
+        // (when enough near ones remain), though they may still follow.
+        let mut weights = near.clone();
+        if near.iter().filter(|&&w| w >= NEGLIGIBLE_NEARNESS).count() >= 3 {
+            weights.iter_mut().filter(|w| **w < NEGLIGIBLE_NEARNESS).for_each(|w| *w = 0.0);
+        }
         // A shifted neighbour close to the marker can drag the first fit far enough that
         // reweighting alone does not recover: first drop, one at a time, the neighbours that
         // miss by most (in weighted terms), then reweight.
-        let mut weights = near.clone();
         let mut fit = fit_rigid(&source, &dest, &weights);
         for _ in 0..TRIMS {
             let miss = misses(&fit);
@@ -419,6 +425,8 @@ impl<'a> Window<'a> {
 /// Residual scale (metres) of the robust weights: residuals well below it count fully,
 /// those far above it (a shift, a limb that moved) hardly at all.
 const ROBUST_SCALE: f64 = 0.02;
+/// Nearness weight below which a neighbour is left out of the carrying fit.
+const NEGLIGIBLE_NEARNESS: f32 = 1e-3;
 /// How many neighbours the carrying fit may drop.
 const TRIMS: usize = 4;
 /// How many source frames the replacement compares.
