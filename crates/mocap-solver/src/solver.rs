@@ -5,9 +5,11 @@ synthetic takes, saving and loading the model, and solving raw markers.
 # Windows
 A take is cut into windows of `window` frames twice, starting at frame 0 and at frame
 `window / 2`, so windows start every half window and overlap by half (the paper's 64 frames
-with 32 of overlap). Each pass is normalised like the baseline's takes ([`crate::normalise`]:
-O2 outlier replacement, R2 registration with F_MR), so the solver sees at run time what it saw
-in training. The networks work in each window's registered frame.
+with 32 of overlap). Outliers are handled once, in the first pass's windows (O2 outlier
+replacement, [`crate::outliers`]), and both passes cut their windows from that cleaned take
+and register them (R2 with F_MR, [`crate::normalise`]), in training as at run time, so the
+solver sees at run time what it saw in training. The networks work in each window's
+registered frame.
 
 # Per-window targets
 - motion: per frame, every joint's local rotation (the root's: its rotation in the window
@@ -18,7 +20,9 @@ in training. The networks work in each window's registered frame.
 - the clean markers and the joint positions of the window, for the marker and joint losses.
 
 # Solving a take
-Windows are solved in batches; with per-take aggregation (on by default, beyond the paper)
+Windows are registered, encoded, decoded and blended a chunk at a time, so an hour-long take
+holds no window intermediates beyond a chunk's and every window's codes. With per-take
+aggregation (on by default, beyond the paper)
 the skeleton and configuration codes of all windows are reduced to their per-dimension
 median and decoded once, so bone lengths are constant over the take, and every window's
 motion is decoded against that skeleton. Windows are mapped back to global coordinates and
