@@ -43,7 +43,7 @@ weight of each residual (iteratively reweighted least squares).
 
 - **Start.** The marker's position in the nearest frame where it is clean, carried into
   this frame by the rigid motion of its neighbours: a Kabsch fit weighted by nearness to the
-  marker, trimmed of the neighbours it misses by more than 3 cm and then reweighted. The
+  marker (neighbours beyond about 0.75 m, whose weight is below 1e-3, left out), trimmed of the neighbours it misses by more than 3 cm and then reweighted. The
   three nearest such frames are tried and the start that best agrees with the reference
   frame's distances wins.
 - **Partners.** Only the neighbours that follow the carrying fit to within 3 cm. A partner
