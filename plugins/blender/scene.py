@@ -29,15 +29,17 @@ PROP_INDEX = "mocap_index"  # on a marker empty: its column in the take
 def fill_gaps(xyz, valid):
     """Positions with every gap holding the last measured position (the first one before
     any); markers never measured stay at the origin. xyz: (F, M, 3); valid: (F, M) bool."""
-    xyz = np.array(xyz, dtype=np.float32, copy=True)
+    xyz = np.asarray(xyz, dtype=np.float32)
     frames = xyz.shape[0]
     if frames == 0:
-        return xyz
+        return xyz.copy()
     idx = np.where(valid, np.arange(frames)[:, None], -1)
     last = np.maximum.accumulate(idx, axis=0)
     first = np.argmax(valid, axis=0)
     last = np.where(last < 0, first[None, :], last)
-    filled = np.take_along_axis(xyz, last[:, :, None].repeat(3, axis=2), axis=0)
+    # One gather of whole points (a per-coordinate take_along_axis first repeated the index
+    # array three times: a fifth of a 100,000-frame import).
+    filled = xyz[last, np.arange(xyz.shape[1])[None, :]]
     never = ~valid.any(axis=0)
     filled[:, never, :] = 0.0
     return filled
