@@ -43,9 +43,11 @@ weight of each residual (iteratively reweighted least squares).
 
 - **Start.** The marker's position in the nearest frame where it is clean, carried into
   this frame by the rigid motion of its neighbours: a Kabsch fit weighted by nearness to the
-  marker (neighbours beyond about 0.75 m, whose weight is below 1e-3, left out), trimmed of the neighbours it misses by more than 3 cm and then reweighted. The
-  three nearest such frames are tried and the start that best agrees with the reference
-  frame's distances wins.
+  marker (neighbours beyond about 0.75 m, whose weight is below 1e-3, left out), trimmed
+  of the neighbours it misses by more than 3 cm and then reweighted. The two nearest such
+  frames are tried and the start that best agrees with the reference frame's distances
+  wins (three cost a seventh more of a whole solve and did worse on the walking body: mean
+  7.8 mm against 6.2).
 - **Partners.** Only the neighbours that follow the carrying fit to within 3 cm. A partner
   with an undetected shift misses the fit by its whole shift, whereas its *distance* to the
   marker may change by anything from 0 to the shift; without this gate such partners bend
@@ -59,8 +61,8 @@ weight of each residual (iteratively reweighted least squares).
 
 Measured (`tests/normalisation.rs`): on a rigid body without noise, replacement is exact
 (max 0.001 mm over 2955 cells); with 1 mm jitter the optimisation brings the median error
-from 1.5 mm (start alone) to 1.0 mm; on the walking body the median is 3.8 mm and the mean
-7.8 mm, the start alone already as good (the lengths that change with the pose carry no
+from 1.6 mm (start alone) to 1.0 mm; on the walking body the median is 3.5 mm and the mean
+6.2 mm, the start alone already as good (the lengths that change with the pose carry no
 more information). A marker that is clean in no frame of the window stays missing.
 */
 
@@ -430,7 +432,7 @@ const NEGLIGIBLE_NEARNESS: f32 = 1e-3;
 /// How many neighbours the carrying fit may drop.
 const TRIMS: usize = 4;
 /// How many source frames the replacement compares.
-const CANDIDATES: usize = 3;
+const CANDIDATES: usize = 2;
 /// A neighbour follows the carried marker when the carrying fit moves it to within this
 /// (metres) of where it is: a shifted partner misses by its shift, whatever its direction.
 const FOLLOW_GATE: f32 = 0.03;
