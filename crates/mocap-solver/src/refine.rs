@@ -15,7 +15,9 @@ The unknowns of a frame are a small rotation `w_a` of every joint in its own fra
 (`local_a <- local_a * exp(w_a)`) and a translation of the root. Rotating joint `a` by
 `w_a` turns everything below it about the joint's position `p_a` by the world-frame axis
 `G_a w_a`, so a skinned point `x` moves by `(G_a w_a) x (x - p_a)`: its Jacobian block is
-`-[x - p_a]_x G_a`, summed over the marker's skinning joints and their ancestors.
+`-[x - p_a]_x G_a`, summed over the marker's skinning joints and their ancestors. The
+normal equations are solved in the world-frame axes `G_a w_a` (the same problem, turned
+per joint), where every block is a plain skew matrix ([`crate::normal_equations`]).
 */
 
 use crate::normal_equations::{BlockPattern, BlockSystem, Coupling};
@@ -83,21 +85,13 @@ impl Body<'_> {
     }
 
     /// The sparsity of a frame's fit: joint blocks `0..j` and the root translation `j`,
-    /// each marker coupling the chains of its skinning joints with the translation;
-    /// eliminated leaves first (children come after their parents), the translation last.
-    fn fit_pattern(&self, chains: &[Vec<usize>]) -> BlockPattern {
+    /// each marker coupling the joints that move it (`movers`, per marker) with the
+    /// translation; eliminated leaves first (children come after their parents), the
+    /// translation last.
+    fn fit_pattern(&self, movers: &[MarkerJoints]) -> BlockPattern {
         let j = self.parents.len();
         let order: Vec<usize> = (0..j).rev().chain([j]).collect();
-        let couplings = self.configuration.iter().map(|influences| {
-            let mut group = vec![j];
-            for a in influences.iter().flat_map(|i| &chains[i.joint]) {
-                if !group.contains(a) {
-                    group.push(*a);
-                }
-            }
-            group
-        });
-        BlockPattern::new(j + 1, &order, couplings)
+        BlockPattern::new(j + 1, &order, movers.iter().map(|m| m.joints.iter().copied().chain([j]).collect()))
     }
 }
 
@@ -117,8 +111,9 @@ pub fn refine_take(
     }
     let (j, m) = (body.parents.len(), body.configuration.len());
     let chains = body.chains();
-    let pattern = body.fit_pattern(&chains);
-    let plans: Vec<MarkerPlan> = body.configuration.iter().map(|c| MarkerPlan::new(c, &chains, &pattern, j)).collect();
+    let movers: Vec<MarkerJoints> = body.configuration.iter().map(|c| MarkerJoints::new(c, &chains)).collect();
+    let pattern = body.fit_pattern(&movers);
+    let plans: Vec<MarkerPlan> = movers.into_iter().map(|m| MarkerPlan::new(m, &pattern, j)).collect();
     local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
         let cells = f * m..(f + 1) * m;
         refine_frame(body, &plans, &pattern, local, root, &markers[cells.clone()], &valid[cells], settings);
@@ -255,27 +250,17 @@ fn accumulate_dense(h: &mut DMatrix<f64>, g: &mut DVector<f64>, blocks: &[(usize
     }
 }
 
-/// One frame's fit; see the module documentation.
-/// Which unknowns one marker's observation touches, and where their blocks are stored:
-/// worked out once per take, used every iteration of every frame.
-struct MarkerPlan {
-    /// The joints that move the marker: its influences' chains, united.
+/// The joints that move one marker: its influences' chains, united.
+struct MarkerJoints {
     joints: Vec<usize>,
     /// Per influence, the indices into `joints` of its chain.
     chains: Vec<Vec<usize>>,
-    /// The root translation's unknown block, and its own block of `H`.
-    translation_block: usize,
-    translation: Coupling,
-    /// Per joint, its block with the translation.
-    with_translation: Vec<Coupling>,
-    /// Per pair of joints `(x, y)`, `y <= x`, row by row: their block.
-    pairs: Vec<Coupling>,
 }
 
-impl MarkerPlan {
-    fn new(influences: &[Influence], chains: &[Vec<usize>], pattern: &BlockPattern, translation: usize) -> MarkerPlan {
+impl MarkerJoints {
+    fn new(influences: &[Influence], chains: &[Vec<usize>]) -> MarkerJoints {
         let mut joints: Vec<usize> = Vec::new();
-        let chains: Vec<Vec<usize>> = influences
+        let chains = influences
             .iter()
             .map(|influence| {
                 chains[influence.joint]
@@ -289,22 +274,42 @@ impl MarkerPlan {
                     .collect()
             })
             .collect();
+        MarkerJoints { joints, chains }
+    }
+}
+
+/// Which unknowns one marker's observation touches, and where their blocks are stored:
+/// worked out once per take, used every iteration of every frame.
+struct MarkerPlan {
+    /// The joints that move the marker, with each influence's chain.
+    movers: MarkerJoints,
+    /// The root translation's unknown block, and its own block of `H`.
+    translation_block: usize,
+    translation: Coupling,
+    /// Per joint, its block with the translation.
+    with_translation: Vec<Coupling>,
+    /// Per pair of joints `(x, y)`, `y <= x`, row by row: their block.
+    pairs: Vec<Coupling>,
+}
+
+impl MarkerPlan {
+    fn new(movers: MarkerJoints, pattern: &BlockPattern, translation: usize) -> MarkerPlan {
         // `fit_pattern` couples every pair of these joints and the translation.
         let coupled =
             |a: usize, b: usize| pattern.coupling(a, b).expect("the fit's pattern couples a marker's unknowns");
-        let pairs =
-            (0..joints.len()).flat_map(|x| (0..=x).map(move |y| (x, y))).map(|(x, y)| coupled(joints[x], joints[y]));
+        let joints = &movers.joints;
+        let pairs = (0..joints.len()).flat_map(|x| (0..=x).map(move |y| (joints[x], joints[y])));
         MarkerPlan {
             translation_block: translation,
             translation: coupled(translation, translation),
             with_translation: joints.iter().map(|&a| coupled(a, translation)).collect(),
-            pairs: pairs.collect(),
-            chains,
-            joints,
+            pairs: pairs.map(|(a, b)| coupled(a, b)).collect(),
+            movers,
         }
     }
 }
 
+/// One frame's fit; see the module documentation.
 #[allow(clippy::too_many_arguments)]
 fn refine_frame(
     body: &Body,
@@ -348,12 +353,12 @@ fn refine_frame(
             let weight = f64::from(if length <= huber { 1.0 } else { huber / length });
             let plan = &plans[i];
             axes.clear();
-            axes.resize(plan.joints.len(), DVec3::ZERO);
-            for (influence, chain) in body.configuration[i].iter().zip(&plan.chains) {
+            axes.resize(plan.movers.joints.len(), DVec3::ZERO);
+            for (influence, chain) in body.configuration[i].iter().zip(&plan.movers.chains) {
                 let (rotation, position) = world[influence.joint];
                 let x = rotation * influence.offset + position;
                 for &k in chain {
-                    axes[k] += ((world[plan.joints[k]].1 - x) * influence.weight).as_dvec3();
+                    axes[k] += ((world[plan.movers.joints[k]].1 - x) * influence.weight).as_dvec3();
                 }
             }
             add_marker(&mut system, plan, &axes, r.as_dvec3(), weight);
@@ -393,7 +398,7 @@ fn add_marker(system: &mut BlockSystem, plan: &MarkerPlan, axes: &[DVec3], r: DV
     system.add_rhs(plan.translation_block, (r * weight).to_array());
     system.add_coupled(plan.translation, &[[weight, 0.0, 0.0], [0.0, weight, 0.0], [0.0, 0.0, weight]]);
     let mut pairs = plan.pairs.iter();
-    for (x, (&a, &u)) in plan.joints.iter().zip(axes).enumerate() {
+    for (x, (&a, &u)) in plan.movers.joints.iter().zip(axes).enumerate() {
         system.add_rhs(a, (r.cross(u) * weight).to_array());
         // skew(u)ᵀ I.
         system.add_coupled(plan.with_translation[x], &skew_rows(-u * weight));

@@ -1280,22 +1280,15 @@ pub struct SolvedPoses {
     pub window_positions: Option<Vec<Vec3>>,
 }
 
-/// A take solved frame by frame, global, at the model's rate.
+/// A take solved frame by frame, global, at the model's rate: its poses and what follows
+/// from them in every frame.
 #[derive(Clone, Debug)]
 pub struct SolvedFrames {
-    /// Joints per frame.
-    pub joints: usize,
-    /// Local rotations (the root's global), frame-major.
-    pub local_rotations: Vec<Quat>,
-    /// Root positions.
-    pub root: Vec<Vec3>,
-    /// The take's skeleton offsets (constant; the mean over windows without aggregation).
-    pub offsets: Vec<Vec3>,
-    /// The marker configuration.
-    pub configuration: Vec<Vec<Influence>>,
+    /// The poses as solved.
+    pub poses: SolvedPoses,
     /// Global joint rotations, frame-major.
     pub global_rotations: Vec<Quat>,
-    /// Global joint positions, frame-major (without aggregation, each window's own
+    /// Global joint positions, frame-major (without aggregation and fit, each window's own
     /// skeleton, blended).
     pub positions: Vec<Vec3>,
     /// The clean markers, frame-major.
@@ -1349,7 +1342,7 @@ impl MocapSolverModel {
     /// # Errors
     /// If the shapes do not fit the model.
     pub fn solve_frames(&self, markers: &[Vec3], valid: &[bool]) -> Result<SolvedFrames, ModelError> {
-        let solved = self.solve_poses(markers, valid)?;
+        let mut solved = self.solve_poses(markers, valid)?;
         let (j, frames) = (solved.joints, solved.root.len());
         let body =
             Body { parents: &self.card.joint_parents, offsets: &solved.offsets, configuration: &solved.configuration };
@@ -1362,16 +1355,8 @@ impl MocapSolverModel {
             positions.extend(world.iter().map(|(_, p)| *p));
             markers_out.extend(solved.configuration.iter().map(|c| skin(c, &world)));
         }
-        Ok(SolvedFrames {
-            joints: j,
-            positions: solved.window_positions.unwrap_or(positions),
-            local_rotations: solved.local_rotations,
-            root: solved.root,
-            offsets: solved.offsets,
-            configuration: solved.configuration,
-            global_rotations,
-            markers: markers_out,
-        })
+        let positions = solved.window_positions.take().unwrap_or(positions);
+        Ok(SolvedFrames { poses: solved, global_rotations, positions, markers: markers_out })
     }
 
     /// Solves markers into blended per-frame poses (see the module documentation).

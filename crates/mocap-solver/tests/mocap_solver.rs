@@ -108,5 +108,5 @@ fn shorter_than_a_window_is_padded_and_cut_back() {
     let take = &set.takes[1];
     let m = set.marker_count();
     let solved = model.solve_frames(&take.raw[..20 * m], &take.valid[..20 * m]).unwrap();
-    assert_eq!(solved.root.len(), 20);
+    assert_eq!(solved.poses.root.len(), 20);
 }
