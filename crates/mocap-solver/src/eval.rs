@@ -250,6 +250,10 @@ pub struct Metrics {
     /// Per frame: the mean joint error, mm (for histograms).
     #[serde(skip)]
     pub frame_jpe_mm: Vec<f32>,
+    /// Per joint (the rig's order): the mean position error, mm.
+    pub joint_jpe_mm: Vec<f32>,
+    /// Per joint (the rig's order): the mean orientation error, degrees.
+    pub joint_joe_deg: Vec<f32>,
 }
 
 /// One evaluated (solver, protocol, setting) row of a report.
@@ -343,12 +347,19 @@ pub fn evaluate(
                 jitter: jitter(&positions, &gt_p, j, take.frame_rate),
                 frame_mpe_mm: markers.chunks(m).zip(take.clean.chunks(m)).map(|(p, g)| mpe_mm(p, g)).collect(),
                 frame_jpe_mm: positions.chunks(j).zip(gt_p.chunks(j)).map(|(p, g)| jpe_mm(p, g)).collect(),
+                joint_jpe_mm: (0..j).map(|k| jpe_mm(&joint(&positions, j, k), &joint(&gt_p, j, k))).collect(),
+                joint_joe_deg: (0..j).map(|k| joe_deg(&joint(&rotations, j, k), &joint(&gt_r, j, k))).collect(),
             };
             progress(done.fetch_add(1, Ordering::Relaxed) + 1);
             Ok(metrics)
         })
         .collect::<Result<_, ModelError>>()?;
     Ok(pool(per_take))
+}
+
+/// Joint `k`'s values over the frames of a frame-major array of `joints` per frame.
+fn joint<T: Copy>(values: &[T], joints: usize, k: usize) -> Vec<T> {
+    values.iter().skip(k).step_by(joints).copied().collect()
 }
 
 /// Pools per-take metrics: frame-weighted means, except the bone-length spread (a mean over
@@ -370,7 +381,20 @@ fn pool(parts: Vec<Metrics>) -> Metrics {
         jitter: weighted(&|p| p.jitter),
         frame_mpe_mm: parts.iter().flat_map(|p| p.frame_mpe_mm.iter().copied()).collect(),
         frame_jpe_mm: parts.iter().flat_map(|p| p.frame_jpe_mm.iter().copied()).collect(),
+        joint_jpe_mm: per_joint(&parts, frames, |p| &p.joint_jpe_mm),
+        joint_joe_deg: per_joint(&parts, frames, |p| &p.joint_joe_deg),
     }
+}
+
+/// Frame-weighted means, joint by joint, of a per-joint metric.
+fn per_joint(parts: &[Metrics], frames: usize, metric: impl Fn(&Metrics) -> &Vec<f32>) -> Vec<f32> {
+    let joints = parts.first().map_or(0, |p| metric(p).len());
+    (0..joints)
+        .map(|k| {
+            let sum: f64 = parts.iter().map(|p| f64::from(metric(p)[k]) * p.frames as f64).sum();
+            (sum / frames.max(1) as f64) as f32
+        })
+        .collect()
 }
 
 /// The held-out takes to evaluate on: the test split (the validation split when there is

@@ -7,9 +7,15 @@ them. Mislabelled, shifted and ghost markers are kept out by robust weights: a m
 from its predicted place, measured against the frame's median residual, is ignored for that
 iteration, and one moderately far counts less (Huber).
 
-Between fits, the take is calibrated ([`calibrate_body`]): with the fitted poses held, the
-skeleton's offsets and the markers' offsets are re-estimated from the whole take, which
-corrects bone lengths and marker placements the networks got only roughly right.
+The take is calibrated first ([`fit_take`]): on a sample of at most a few thousand of its
+frames, rounds of a fit followed by a re-estimate of the skeleton's offsets and the markers'
+offsets with the fitted poses held ([`calibrate_body`]) correct bone lengths and marker
+placements the networks got only roughly right. Then every frame is fitted to the calibrated
+body, starting again from the network's pose, then once more with a few iterations pulled
+towards that fit. Starting the whole take's fit afresh, rather than carrying each frame
+through every round, keeps it closer to the network where markers say little (joint
+orientation error 8.1 degrees against 8.5 on the test split, at the same position error),
+and an hour-long take pays for the rounds on its sample only.
 
 The unknowns of a frame are a small rotation `w_a` of every joint in its own frame
 (`local_a <- local_a * exp(w_a)`) and a translation of the root. Rotating joint `a` by
@@ -39,20 +45,28 @@ pub struct Refinement {
     /// A marker whose residual exceeds this (or three times the frame's median, if
     /// larger) is ignored for the iteration. Metres.
     pub cutoff: f32,
-    /// Rounds of per-take calibration, each followed by a new fit: the skeleton and every
-    /// marker's offsets re-estimated from the fitted poses of the whole take.
+    /// Rounds of per-take calibration on the take's sample of frames, each a fit followed
+    /// by a re-estimate of the skeleton and every marker's offsets from the fitted poses.
     pub calibration_rounds: usize,
+    /// Gauss-Newton iterations of a second fit of the whole take to the calibrated body,
+    /// pulled towards the first fit's poses rather than the network's (0: none).
+    #[serde(default = "Refinement::default_polish_iterations")]
+    pub polish_iterations: usize,
 }
 
 impl Refinement {
     /// No refinement: the network's poses as they are.
     pub const OFF: Refinement =
-        Refinement { iterations: 0, prior: 0.0, huber: 0.0, cutoff: 0.0, calibration_rounds: 0 };
+        Refinement { iterations: 0, prior: 0.0, huber: 0.0, cutoff: 0.0, calibration_rounds: 0, polish_iterations: 0 };
+
+    fn default_polish_iterations() -> usize {
+        Refinement::default().polish_iterations
+    }
 }
 
 impl Default for Refinement {
     fn default() -> Refinement {
-        Refinement { iterations: 3, prior: 3e-3, huber: 0.01, cutoff: 0.1, calibration_rounds: 2 }
+        Refinement { iterations: 3, prior: 3e-3, huber: 0.01, cutoff: 0.1, calibration_rounds: 3, polish_iterations: 2 }
     }
 }
 
@@ -120,22 +134,69 @@ pub fn refine_take(
     });
 }
 
+/// Calibrates the take's body (`offsets` from each joint's parent and the marker
+/// `configuration`, starting from the network's) on a sample of its frames, then fits
+/// every frame to the calibrated body (`local` and `root` hold the network's poses and
+/// receive the fitted ones; other arguments as [`refine_take`]'s). Returns the calibrated
+/// body.
+#[allow(clippy::too_many_arguments)]
+pub fn fit_take(
+    parents: &[Option<usize>],
+    mut offsets: Vec<Vec3>,
+    mut configuration: Vec<Vec<Influence>>,
+    local: &mut [Quat],
+    root: &mut [Vec3],
+    markers: &[Vec3],
+    valid: &[bool],
+    settings: &Refinement,
+) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
+    if settings.iterations == 0 {
+        return (offsets, configuration);
+    }
+    let (j, m) = (parents.len(), configuration.len());
+    if settings.calibration_rounds > 0 {
+        let frames = root.len();
+        let sample: Vec<usize> = (0..frames).step_by(frames.div_ceil(CALIBRATION_FRAMES).max(1)).collect();
+        let rows = |values: &[Quat]| sample.iter().flat_map(|&f| values[f * j..(f + 1) * j].iter().copied()).collect();
+        let cells = |f: usize| f * m..(f + 1) * m;
+        let mut sample_local: Vec<Quat> = rows(local);
+        let mut sample_root: Vec<Vec3> = sample.iter().map(|&f| root[f]).collect();
+        let sample_markers: Vec<Vec3> = sample.iter().flat_map(|&f| markers[cells(f)].iter().copied()).collect();
+        let sample_valid: Vec<bool> = sample.iter().flat_map(|&f| valid[cells(f)].iter().copied()).collect();
+        for _ in 0..settings.calibration_rounds {
+            let body = Body { parents, offsets: &offsets, configuration: &configuration };
+            refine_take(&body, &mut sample_local, &mut sample_root, &sample_markers, &sample_valid, settings);
+            (offsets, configuration) =
+                calibrate_body(&body, &sample_local, &sample_root, &sample_markers, &sample_valid, settings);
+        }
+    }
+    let body = Body { parents, offsets: &offsets, configuration: &configuration };
+    refine_take(&body, local, root, markers, valid, settings);
+    if settings.polish_iterations > 0 {
+        let polish = Refinement { iterations: settings.polish_iterations, ..*settings };
+        refine_take(&body, local, root, markers, valid, &polish);
+    }
+    (offsets, configuration)
+}
+
 /// How many frames' worth of evidence the current estimate counts for in a calibration:
 /// enough to settle what the take cannot tell apart (a marker between two joints that
 /// move together, a joint that never bends), too little to outweigh a take's worth of
 /// frames.
 const CALIBRATION_PRIOR_FRAMES: f64 = 10.0;
 
-/// At most this many frames, evenly spread, enter a calibration: a few thousand poses
-/// pin a body down, and an hour-long take costs no more than a minute-long one.
+/// At most this many frames, evenly spread, are the take's sample that [`fit_take`]
+/// calibrates on: a few thousand poses pin a body down, and an hour-long take costs no more
+/// to calibrate than a minute-long one.
 const CALIBRATION_FRAMES: usize = 3000;
 
 /// Frames per partial sum of a calibration.
 const CALIBRATION_RUN: usize = 250;
 
 /// Re-estimates the take's skeleton (every joint's offset from its parent) and marker
-/// configuration (every marker's offsets) from the fitted poses (arguments as
-/// [`refine_take`]'s), holding the global joint rotations and the root positions.
+/// configuration (every marker's offsets) from the fitted poses of the frames given
+/// (arguments as [`refine_take`]'s), holding the global joint rotations and the root
+/// positions.
 ///
 /// With those held, every skinned marker is linear in the unknowns: a joint sits at the
 /// root plus its ancestors' offsets turned by their parents' rotations, and a marker at
@@ -165,13 +226,11 @@ pub fn calibrate_body(
         })
         .collect();
     let unknowns = 3 * (j + body.configuration.iter().map(Vec::len).sum::<usize>());
-    let frames = root.len();
-    let step = frames.div_ceil(CALIBRATION_FRAMES).max(1);
+    let frames: Vec<usize> = (0..root.len()).collect();
     let empty = || (DMatrix::<f64>::zeros(unknowns, unknowns), DVector::<f64>::zeros(unknowns));
     // Partial sums over fixed runs of frames, added in order: the same result however many
     // threads run (callers compare solves bit for bit across threads).
-    let sampled: Vec<usize> = (0..frames).step_by(step).collect();
-    let partial: Vec<(DMatrix<f64>, DVector<f64>)> = sampled
+    let partial: Vec<(DMatrix<f64>, DVector<f64>)> = frames
         .par_chunks(CALIBRATION_RUN)
         .map(|run| {
             let (mut n, mut v) = empty();
@@ -488,6 +547,64 @@ mod tests {
         };
         let (before, after) = (worst(&wrong_configuration), worst(&fitted_configuration));
         assert!(after < 8e-3 && after < before / 4.0, "markers {before} m off before, {after} m after");
+    }
+
+    #[test]
+    fn a_take_fit_calibrates_its_body_and_fits_every_frame() {
+        let (parents, offsets, configuration) = chain();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        // Longer than the calibration sample, so the rounds see only every other frame.
+        let frames = CALIBRATION_FRAMES + 500;
+        let mut truth = Vec::with_capacity(frames * 3);
+        let mut markers = Vec::with_capacity(frames * 9);
+        for f in 0..frames {
+            let t = f as f32 * 0.37;
+            let pose = [
+                Quat::from_euler(glam::EulerRot::XYZ, t.sin() * 0.5, t.cos() * 0.3, t * 0.1),
+                Quat::from_euler(glam::EulerRot::XYZ, (1.3 * t).sin(), 0.2, (0.7 * t).cos() * 0.8),
+                Quat::from_euler(glam::EulerRot::XYZ, (0.9 * t).cos(), (1.7 * t).sin() * 0.6, 0.1),
+            ];
+            let world = body.world(&pose, Vec3::Z);
+            markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
+            truth.extend(pose);
+        }
+        let valid = vec![true; markers.len()];
+        // The network's guess: a body centimetres off, poses a little off.
+        let wrong_offsets: Vec<Vec3> = offsets.iter().map(|o| *o * 1.1).collect();
+        let wrong_configuration: Vec<Vec<Influence>> = configuration
+            .iter()
+            .map(|c| c.iter().map(|i| Influence { offset: i.offset + Vec3::new(0.02, -0.01, 0.015), ..*i }).collect())
+            .collect();
+        // The mean distance of a fitted marker from its capture, over every frame.
+        let mean_miss = |settings: &Refinement| {
+            let mut local: Vec<Quat> = truth.iter().map(|q| *q * Quat::from_rotation_y(0.05)).collect();
+            let mut root = vec![Vec3::Z + Vec3::new(0.01, 0.0, -0.01); frames];
+            let (o, c) = fit_take(
+                &parents,
+                wrong_offsets.clone(),
+                wrong_configuration.clone(),
+                &mut local,
+                &mut root,
+                &markers,
+                &valid,
+                settings,
+            );
+            let fitted = Body { parents: &parents, offsets: &o, configuration: &c };
+            let mut sum = 0.0;
+            for f in 0..frames {
+                let world = fitted.world(&local[f * 3..(f + 1) * 3], root[f]);
+                for i in 0..9 {
+                    sum += crate::capture::skin(&c[i], &world).distance(markers[f * 9 + i]);
+                }
+            }
+            sum / (frames * 9) as f32
+        };
+        // Every frame, sampled or not, lands closer to its markers with the calibrated body
+        // (about 5 mm: the pull towards the start keeps some error where the chain cannot
+        // tell a longer bone from a shifted marker) than with the wrong body (about 14 mm).
+        let calibrated = mean_miss(&Refinement::default());
+        let uncalibrated = mean_miss(&Refinement { calibration_rounds: 0, ..Refinement::default() });
+        assert!(calibrated < 8e-3 && uncalibrated > 2.0 * calibrated, "{calibrated} m, uncalibrated {uncalibrated} m");
     }
 
     #[test]

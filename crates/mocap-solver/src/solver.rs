@@ -27,8 +27,8 @@ the skeleton and configuration codes of all windows are reduced to their per-dim
 median and decoded once, so bone lengths are constant over the take, and every window's
 motion is decoded against that skeleton. Windows are mapped back to global coordinates and
 blended where they overlap with triangular weights (rotations by normalised weighted sum).
-Last, beyond the paper, each frame's pose is fitted to the captured markers and the take's
-skeleton and configuration calibrated from the fitted poses ([`crate::refine`], as the
+Last, beyond the paper, the take's skeleton and configuration are calibrated on a sample of
+its frames and every frame's pose fitted to the captured markers ([`crate::refine`], as the
 card's `refinement` says).
 
 # A model folder
@@ -46,7 +46,7 @@ use crate::normalise::{
     CleanedSpan, Normalisation, RegistrationInputs, WindowSpan, normaliser, register_take, window_spans,
 };
 use crate::outliers::{CleanedWindow, clean_window};
-use crate::refine::{Body, Refinement, calibrate_body, refine_take};
+use crate::refine::{Body, Refinement, fit_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
 use burn::optim::decay::WeightDecayConfig;
@@ -1521,7 +1521,7 @@ impl MocapSolverModel {
         let mut offsets = mean(&offset_sum);
         offsets[0] = Vec3::ZERO;
         let conf = mean(&config_sum);
-        let mut configuration: Vec<Vec<Influence>> = (0..m)
+        let configuration: Vec<Vec<Influence>> = (0..m)
             .map(|marker| {
                 (0..shape.slots)
                     .filter(|&k| card.skin.weights[marker * shape.slots + k] > 0.0)
@@ -1534,15 +1534,16 @@ impl MocapSolverModel {
             })
             .collect();
         let (markers, valid) = (&markers[..frames * m], &valid[..frames * m]);
-        let parents = &card.joint_parents;
-        for round in 0..=if refined { refinement.calibration_rounds } else { 0 } {
-            let body = Body { parents, offsets: &offsets, configuration: &configuration };
-            if round > 0 {
-                (offsets, configuration) = calibrate_body(&body, &local_rotations, &root, markers, valid, refinement);
-            }
-            let body = Body { parents, offsets: &offsets, configuration: &configuration };
-            refine_take(&body, &mut local_rotations, &mut root, markers, valid, refinement);
-        }
+        let (offsets, configuration) = fit_take(
+            &card.joint_parents,
+            offsets,
+            configuration,
+            &mut local_rotations,
+            &mut root,
+            markers,
+            valid,
+            refinement,
+        );
         Ok(SolvedPoses { joints: j, local_rotations, root, offsets, configuration, window_positions })
     }
 }

@@ -199,7 +199,7 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
         bar.finish_and_clear();
     }
 
-    let markdown = markdown(args, sweep, &rows, &cells, smoothing_note(args, &models));
+    let markdown = markdown(args, sweep, &rows, &cells, smoothing_note(args, &models), &set.meta.joint_names);
     if args.json {
         let report = Report { data: &args.data, seed: args.seed, sweep, rows: &rows, grid: &cells };
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -348,7 +348,14 @@ fn run_grid(
     Ok(cells)
 }
 
-fn markdown(args: &EvalArgs, sweep: Option<Sweep>, rows: &[Row], cells: &[GridCell], smoothing: String) -> String {
+fn markdown(
+    args: &EvalArgs,
+    sweep: Option<Sweep>,
+    rows: &[Row],
+    cells: &[GridCell],
+    smoothing: String,
+    joint_names: &[String],
+) -> String {
     let mut s = String::new();
     let takes = rows.first().map(|r| r.metrics.takes).or(cells.first().map(|c| c.metrics.takes)).unwrap_or(0);
     let frames = rows.first().map(|r| r.metrics.frames).or(cells.first().map(|c| c.metrics.frames)).unwrap_or(0);
@@ -397,7 +404,27 @@ fn markdown(args: &EvalArgs, sweep: Option<Sweep>, rows: &[Row], cells: &[GridCe
             for r in rows {
                 let _ = writeln!(s, "| {} | {} | {} {}", r.solver, r.inputs, r.protocol, metrics(&r.metrics));
             }
+            per_joint(&mut s, rows, joint_names);
         }
     }
     s
+}
+
+/// The per-joint errors of the first protocol's rows: where a solver's JPE and JOE come from.
+fn per_joint(s: &mut String, rows: &[Row], joint_names: &[String]) {
+    let Some(first) = rows.first() else { return };
+    let rows: Vec<&Row> = rows.iter().filter(|r| r.protocol == first.protocol).collect();
+    let _ = writeln!(s, "\nPer joint, protocol {} (JPE mm / JOE deg):\n", first.protocol);
+    let _ = writeln!(s, "| joint |{}", rows.iter().map(|r| format!(" {} |", r.solver)).collect::<String>());
+    let _ = writeln!(s, "|---|{}", "---:|".repeat(rows.len()));
+    for (k, name) in joint_names.iter().enumerate() {
+        let cells: String = rows
+            .iter()
+            .map(|r| match (r.metrics.joint_jpe_mm.get(k), r.metrics.joint_joe_deg.get(k)) {
+                (Some(p), Some(o)) => format!(" {p:.1} / {o:.1} |"),
+                _ => " |".into(),
+            })
+            .collect();
+        let _ = writeln!(s, "| {name} |{cells}");
+    }
 }
