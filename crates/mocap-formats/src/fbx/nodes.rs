@@ -59,6 +59,12 @@ pub(crate) enum Prop {
     I64s(Vec<i64>),
 }
 
+impl Prop {
+    fn is_array(&self) -> bool {
+        matches!(self, Prop::F32s(_) | Prop::F64s(_) | Prop::I32s(_) | Prop::I64s(_))
+    }
+}
+
 impl From<&str> for Prop {
     fn from(s: &str) -> Prop {
         Prop::Str(s.as_bytes().to_vec())
@@ -117,11 +123,24 @@ impl Node {
 
 /// Encodes a whole file: header, top-level records, footer.
 pub(crate) fn write_file(top: &[Node], version: u32, out: &mut impl Write) -> Result<(), Error> {
+    use rayon::prelude::*;
+    // Array properties (animation curves: most of a file's bytes and all of its zlib time)
+    // are encoded first, in parallel, then placed in order.
+    let mut arrays = Vec::new();
+    array_props(top, &mut arrays);
+    let encoded: Vec<Vec<u8>> = arrays
+        .par_iter()
+        .map(|p| {
+            let mut bytes = Vec::new();
+            encode_prop(p, &mut bytes);
+            bytes
+        })
+        .collect();
     let mut buf = Vec::with_capacity(1 << 16);
     buf.extend_from_slice(HEAD_MAGIC);
     buf.extend_from_slice(&version.to_le_bytes());
     // The top level is a nested list like any other and ends with a null record.
-    encode_list(top, &mut buf);
+    encode_list(top, &mut encoded.into_iter(), &mut buf);
     buf.extend_from_slice(&FOOT_ID);
     buf.extend_from_slice(&[0; 4]);
     // Pad to 16 bytes, a full 16 when already aligned, as files from the FBX SDK do.
@@ -142,9 +161,18 @@ pub(crate) fn write_file(top: &[Node], version: u32, out: &mut impl Write) -> Re
     crate::put(out, &buf)
 }
 
-fn encode_list(nodes: &[Node], buf: &mut Vec<u8>) {
+/// The array properties of `nodes` and their descendants, in the order [`encode`] meets them.
+fn array_props<'a>(nodes: &'a [Node], out: &mut Vec<&'a Prop>) {
+    for node in nodes {
+        out.extend(node.props.iter().filter(|p| p.is_array()));
+        array_props(&node.children, out);
+    }
+}
+
+/// Encodes `nodes`, taking each array property's bytes from `arrays` (see [`write_file`]).
+fn encode_list(nodes: &[Node], arrays: &mut impl Iterator<Item = Vec<u8>>, buf: &mut Vec<u8>) {
     for (i, node) in nodes.iter().enumerate() {
-        encode(node, i + 1 == nodes.len(), buf);
+        encode(node, i + 1 == nodes.len(), arrays, buf);
     }
     buf.extend_from_slice(&NULL_RECORD);
 }
@@ -155,7 +183,7 @@ fn offset(buf: &[u8]) -> u32 {
     buf.len() as u32
 }
 
-fn encode(node: &Node, is_last: bool, buf: &mut Vec<u8>) {
+fn encode(node: &Node, is_last: bool, arrays: &mut impl Iterator<Item = Vec<u8>>, buf: &mut Vec<u8>) {
     let start = buf.len();
     buf.extend_from_slice(&[0; 12]);
     let name = node.name.as_bytes();
@@ -163,11 +191,14 @@ fn encode(node: &Node, is_last: bool, buf: &mut Vec<u8>) {
     buf.extend_from_slice(name);
     let props_start = buf.len();
     for p in &node.props {
-        encode_prop(p, buf);
+        match p.is_array().then(|| arrays.next()).flatten() {
+            Some(bytes) => buf.extend_from_slice(&bytes),
+            None => encode_prop(p, buf),
+        }
     }
     let props_len = offset(buf) - props_start as u32;
     if !node.children.is_empty() {
-        encode_list(&node.children, buf);
+        encode_list(&node.children, arrays, buf);
     } else if (node.props.is_empty() && !is_last) || matches!(node.name, "AnimationStack" | "AnimationLayer") {
         // Blender's rule: FBX SDK readers want a null record on empty records, and
         // always on these two types, even without children.
