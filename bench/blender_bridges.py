@@ -46,7 +46,10 @@ import io_anim_c3d
 io_anim_c3d.register()
 t0, c0 = time.perf_counter(), time.process_time()
 bpy.ops.import_anim.c3d(filepath=%r)
-print("IO_ANIM_C3D_SECONDS", time.perf_counter() - t0, time.process_time() - c0)
+print("IO_ANIM_C3D_SECONDS", time.perf_counter() - t0, time.process_time() - c0, flush=True)
+# Blender's teardown after a large import takes minutes headless (the leak checker frees
+# every block): the timing is printed, so leave at once.
+os._exit(0)
 """ % (addons, path)
     t0 = time.perf_counter()
     try:

@@ -31,7 +31,10 @@ fi
 export PATH="$ROOT/.venv/bin:$PATH"
 
 stamp "cargo zigbuild --release --target $TARGET.$GLIBC_MAX -p mocap-capi -p mocap-cli"
-timeout "${MOCAP_NATIVE_TIMEOUT:-3000}" cargo zigbuild --release --target "$TARGET.$GLIBC_MAX" -p mocap-capi -p mocap-cli
+# No line tables: the shipped files are stripped of them below anyway, and generating them
+# is build time CI pays for nothing.
+CARGO_PROFILE_RELEASE_DEBUG=false timeout "${MOCAP_NATIVE_TIMEOUT:-3000}" \
+    cargo zigbuild --release --target "$TARGET.$GLIBC_MAX" -p mocap-capi -p mocap-cli
 
 TARGET_DIR=${CARGO_TARGET_DIR:-$ROOT/target}
 BUILT=$TARGET_DIR/$TARGET/release
