@@ -48,6 +48,10 @@ pub struct Refinement {
     /// Rounds of per-take calibration on the take's sample of frames, each a fit followed
     /// by a re-estimate of the skeleton and every marker's offsets from the fitted poses.
     pub calibration_rounds: usize,
+    /// A marker further than this from its fitted place (metres) is left out of the
+    /// calibration for that frame: a shifted or mislabelled marker would drag the body.
+    #[serde(default = "Refinement::default_calibration_cutoff")]
+    pub calibration_cutoff: f32,
     /// Gauss-Newton iterations of a second fit of the whole take to the calibrated body,
     /// pulled towards the first fit's poses rather than the network's (0: none).
     #[serde(default = "Refinement::default_polish_iterations")]
@@ -56,8 +60,19 @@ pub struct Refinement {
 
 impl Refinement {
     /// No refinement: the network's poses as they are.
-    pub const OFF: Refinement =
-        Refinement { iterations: 0, prior: 0.0, huber: 0.0, cutoff: 0.0, calibration_rounds: 0, polish_iterations: 0 };
+    pub const OFF: Refinement = Refinement {
+        iterations: 0,
+        prior: 0.0,
+        huber: 0.0,
+        cutoff: 0.0,
+        calibration_rounds: 0,
+        calibration_cutoff: 0.0,
+        polish_iterations: 0,
+    };
+
+    fn default_calibration_cutoff() -> f32 {
+        Refinement::default().calibration_cutoff
+    }
 
     fn default_polish_iterations() -> usize {
         Refinement::default().polish_iterations
@@ -66,7 +81,15 @@ impl Refinement {
 
 impl Default for Refinement {
     fn default() -> Refinement {
-        Refinement { iterations: 3, prior: 3e-3, huber: 0.01, cutoff: 0.1, calibration_rounds: 3, polish_iterations: 2 }
+        Refinement {
+            iterations: 3,
+            prior: 3e-3,
+            huber: 0.01,
+            cutoff: 0.1,
+            calibration_rounds: 3,
+            calibration_cutoff: 0.05,
+            polish_iterations: 2,
+        }
     }
 }
 
@@ -183,7 +206,7 @@ pub fn fit_take(
 /// enough to settle what the take cannot tell apart (a marker between two joints that
 /// move together, a joint that never bends), too little to outweigh a take's worth of
 /// frames.
-const CALIBRATION_PRIOR_FRAMES: f64 = 10.0;
+const CALIBRATION_PRIOR_FRAMES: f64 = 30.0;
 
 /// At most this many frames, evenly spread, are the take's sample that [`fit_take`]
 /// calibrates on: a few thousand poses pin a body down, and an hour-long take costs no more
@@ -201,7 +224,7 @@ const CALIBRATION_RUN: usize = 250;
 /// With those held, every skinned marker is linear in the unknowns: a joint sits at the
 /// root plus its ancestors' offsets turned by their parents' rotations, and a marker at
 /// `sum_k w_k (G_k o_k + p_k)`. So one linear least-squares problem over the frames where
-/// each marker was seen within `settings.cutoff` of its fitted place, pulled towards the
+/// each marker was seen within `settings.calibration_cutoff` of its fitted place, pulled towards the
 /// current estimate, gives both.
 pub fn calibrate_body(
     body: &Body,
@@ -239,7 +262,9 @@ pub fn calibrate_body(
                 let mut blocks: Vec<(usize, Mat3)> = Vec::with_capacity(24);
                 for (i, influences) in body.configuration.iter().enumerate() {
                     let (seen, observed) = (valid[f * m + i], markers[f * m + i]);
-                    if !seen || crate::capture::skin(influences, &world).distance(observed) > settings.cutoff {
+                    if !seen
+                        || crate::capture::skin(influences, &world).distance(observed) > settings.calibration_cutoff
+                    {
                         continue;
                     }
                     blocks.clear();
@@ -511,8 +536,8 @@ mod tests {
     fn calibration_recovers_bones_and_markers_from_true_poses() {
         let (parents, offsets, configuration) = chain();
         let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
-        // 200 varied poses of the true body, and its markers.
-        let frames = 200;
+        // 600 varied poses of the true body, and its markers.
+        let frames = 600;
         let mut local = Vec::new();
         let mut markers = Vec::new();
         for f in 0..frames {
@@ -536,7 +561,9 @@ mod tests {
             .collect();
         let wrong = Body { parents: &parents, offsets: &wrong_offsets, configuration: &wrong_configuration };
         let (fitted_offsets, fitted_configuration) =
-            calibrate_body(&wrong, &local, &root, &markers, &valid, &Refinement::default());
+            // The wrong body puts the chain's last markers up to 8 cm off, beyond the default
+            // cutoff (which assumes the poses were just fitted to the markers).
+            calibrate_body(&wrong, &local, &root, &markers, &valid, &Refinement { calibration_cutoff: 0.1, ..Refinement::default() });
         // From 40 mm (bones) and 27 mm (markers) off to a few millimetres: the pull towards
         // the starting estimate keeps some of its error where the take tells little.
         for (a, b) in fitted_offsets.iter().zip(&offsets) {
