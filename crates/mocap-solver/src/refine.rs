@@ -532,14 +532,10 @@ mod tests {
         assert!(local[2].angle_between(truth[2]) < 0.01);
     }
 
-    #[test]
-    fn calibration_recovers_bones_and_markers_from_true_poses() {
-        let (parents, offsets, configuration) = chain();
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
-        // 600 varied poses of the true body, and its markers.
-        let frames = 600;
-        let mut local = Vec::new();
-        let mut markers = Vec::new();
+    /// `frames` varied poses of `body` (root at `Vec3::Z`) and its markers, frame-major.
+    fn varied_take(body: &Body, frames: usize) -> (Vec<Quat>, Vec<Vec3>) {
+        let mut local = Vec::with_capacity(frames * body.parents.len());
+        let mut markers = Vec::with_capacity(frames * body.configuration.len());
         for f in 0..frames {
             let t = f as f32 * 0.37;
             let pose = [
@@ -548,22 +544,37 @@ mod tests {
                 Quat::from_euler(glam::EulerRot::XYZ, (0.9 * t).cos(), (1.7 * t).sin() * 0.6, 0.1),
             ];
             let world = body.world(&pose, Vec3::Z);
-            markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
+            markers.extend(body.configuration.iter().map(|c| crate::capture::skin(c, &world)));
             local.extend(pose);
         }
-        let root = vec![Vec3::Z; frames];
-        let valid = vec![true; markers.len()];
-        // A body off by centimetres: longer bones, shifted markers.
-        let wrong_offsets: Vec<Vec3> = offsets.iter().map(|o| *o * 1.1).collect();
-        let wrong_configuration: Vec<Vec<Influence>> = configuration
+        (local, markers)
+    }
+
+    /// A body off by centimetres: bones 10% longer, every marker shifted.
+    fn wrong_body(offsets: &[Vec3], configuration: &[Vec<Influence>]) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
+        let offsets = offsets.iter().map(|o| *o * 1.1).collect();
+        let configuration = configuration
             .iter()
             .map(|c| c.iter().map(|i| Influence { offset: i.offset + Vec3::new(0.02, -0.01, 0.015), ..*i }).collect())
             .collect();
+        (offsets, configuration)
+    }
+
+    #[test]
+    fn calibration_recovers_bones_and_markers_from_true_poses() {
+        let (parents, offsets, configuration) = chain();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        // 600 varied poses of the true body, and its markers.
+        let frames = 600;
+        let (local, markers) = varied_take(&body, frames);
+        let root = vec![Vec3::Z; frames];
+        let valid = vec![true; markers.len()];
+        let (wrong_offsets, wrong_configuration) = wrong_body(&offsets, &configuration);
         let wrong = Body { parents: &parents, offsets: &wrong_offsets, configuration: &wrong_configuration };
-        let (fitted_offsets, fitted_configuration) =
-            // The wrong body puts the chain's last markers up to 8 cm off, beyond the default
-            // cutoff (which assumes the poses were just fitted to the markers).
-            calibrate_body(&wrong, &local, &root, &markers, &valid, &Refinement { calibration_cutoff: 0.1, ..Refinement::default() });
+        // The wrong body puts the chain's last markers up to 8 cm off, beyond the default
+        // cutoff (which assumes the poses were just fitted to the markers).
+        let settings = Refinement { calibration_cutoff: 0.1, ..Refinement::default() };
+        let (fitted_offsets, fitted_configuration) = calibrate_body(&wrong, &local, &root, &markers, &valid, &settings);
         // From 40 mm (bones) and 27 mm (markers) off to a few millimetres: the pull towards
         // the starting estimate keeps some of its error where the take tells little.
         for (a, b) in fitted_offsets.iter().zip(&offsets) {
@@ -582,26 +593,10 @@ mod tests {
         let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
         // Longer than the calibration sample, so the rounds see only every other frame.
         let frames = CALIBRATION_FRAMES + 500;
-        let mut truth = Vec::with_capacity(frames * 3);
-        let mut markers = Vec::with_capacity(frames * 9);
-        for f in 0..frames {
-            let t = f as f32 * 0.37;
-            let pose = [
-                Quat::from_euler(glam::EulerRot::XYZ, t.sin() * 0.5, t.cos() * 0.3, t * 0.1),
-                Quat::from_euler(glam::EulerRot::XYZ, (1.3 * t).sin(), 0.2, (0.7 * t).cos() * 0.8),
-                Quat::from_euler(glam::EulerRot::XYZ, (0.9 * t).cos(), (1.7 * t).sin() * 0.6, 0.1),
-            ];
-            let world = body.world(&pose, Vec3::Z);
-            markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
-            truth.extend(pose);
-        }
+        let (truth, markers) = varied_take(&body, frames);
         let valid = vec![true; markers.len()];
-        // The network's guess: a body centimetres off, poses a little off.
-        let wrong_offsets: Vec<Vec3> = offsets.iter().map(|o| *o * 1.1).collect();
-        let wrong_configuration: Vec<Vec<Influence>> = configuration
-            .iter()
-            .map(|c| c.iter().map(|i| Influence { offset: i.offset + Vec3::new(0.02, -0.01, 0.015), ..*i }).collect())
-            .collect();
+        // The network's guess: a body centimetres off (and, below, poses a little off).
+        let (wrong_offsets, wrong_configuration) = wrong_body(&offsets, &configuration);
         // The mean distance of a fitted marker from its capture, over every frame.
         let mean_miss = |settings: &Refinement| {
             let mut local: Vec<Quat> = truth.iter().map(|q| *q * Quat::from_rotation_y(0.05)).collect();
