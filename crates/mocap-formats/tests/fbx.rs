@@ -36,9 +36,9 @@ fn sources(dir: &Path) -> Vec<(String, SkeletalFile)> {
 }
 
 fn write_fbx(skeleton: &Skeleton, motion: &Motion, markers: Option<&MarkerTake>, options: &WriteOptions) -> Vec<u8> {
-    let mut out = Vec::new();
+    let mut out = std::io::Cursor::new(Vec::new());
     fbx::write(&Scene { skeleton: Some((skeleton, motion)), markers }, &mut out, options).unwrap();
-    out
+    out.into_inner()
 }
 
 /// World positions of every joint and every end site, by name.
@@ -247,8 +247,9 @@ fn markers_keep_positions_and_gaps() {
         Scene { skeleton: Some((&src.skeleton, &src.motion)), markers: Some(&take) },
         Scene { skeleton: None, markers: Some(&take) },
     ] {
-        let mut bytes = Vec::new();
+        let mut bytes = std::io::Cursor::new(Vec::new());
         fbx::write(&scene, &mut bytes, &WriteOptions::default()).unwrap();
+        let bytes = bytes.into_inner();
         let back = fbx::read_bytes(&bytes, &ReadOptions::default()).unwrap();
         assert_eq!(back.skeleton.len(), if scene.skeleton.is_some() { src.skeleton.len() } else { 0 });
         let m = back.markers.expect("markers");
@@ -258,7 +259,7 @@ fn markers_keep_positions_and_gaps() {
         assert_eq!(m.valid, take.valid);
         // What was read writes again, an empty skeleton being no skeleton.
         let again = Scene { skeleton: Some((&back.skeleton, &back.motion)), markers: Some(&m) };
-        fbx::write(&again, &mut Vec::new(), &WriteOptions::default()).unwrap();
+        fbx::write(&again, &mut std::io::Cursor::new(Vec::new()), &WriteOptions::default()).unwrap();
         for f in 0..frames {
             for k in 0..2 {
                 if let (Some(a), Some(b)) = (take.position(f, k), m.position(f, k)) {
@@ -268,7 +269,7 @@ fn markers_keep_positions_and_gaps() {
         }
     }
     // Nothing to write is an error, not an empty file.
-    let e = fbx::write(&Scene::default(), &mut Vec::new(), &WriteOptions::default()).unwrap_err();
+    let e = fbx::write(&Scene::default(), &mut std::io::Cursor::new(Vec::new()), &WriteOptions::default()).unwrap_err();
     assert!(matches!(e, Error::Unsupported { .. }), "{e}");
 }
 

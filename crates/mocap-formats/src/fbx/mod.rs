@@ -74,7 +74,7 @@
 //!   the same bytes.
 
 use crate::{Error, ReadOptions, Scene, SkeletalFile, WriteOptions};
-use std::io::Write;
+use std::io::{Seek, Write};
 
 mod nodes;
 mod reader;
@@ -90,7 +90,10 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, E
 }
 
 /// Writes a scene (skeleton and motion, markers, or both) as binary FBX 7.4; see the
-/// [module documentation](self).
-pub fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions) -> Result<(), Error> {
+/// [module documentation](self). The file is written as it is encoded, a few curves at a
+/// time, and `out` is seeked back to fill in the offsets of the records that hold them, so
+/// a long take never needs its whole file in memory (a `Vec<u8>` goes in a
+/// `std::io::Cursor`).
+pub fn write(scene: &Scene, out: &mut (impl Write + Seek), options: &WriteOptions) -> Result<(), Error> {
     writer::write(scene, out, options)
 }

@@ -4,7 +4,8 @@
 use super::nodes::{self, Node, Prop};
 use crate::{Error, Format, Scene, WriteOptions};
 use mocap_core::{LengthUnit, MarkerTake, Motion, Quat, Skeleton, UpAxis, Vec3};
-use std::io::Write;
+use std::io::{Seek, Write};
+use std::sync::Arc;
 
 /// FBX time units ("ktime") per second in files before 7.7.
 const KTIME_PER_SECOND: f64 = 46_186_158_000.0;
@@ -47,7 +48,7 @@ const TIME_MODES: [(f64, i32); 11] = [
 const TIME_MODE_CUSTOM: i32 = 14;
 
 /// Writes a scene as binary FBX 7.4; see the module documentation for what goes where.
-pub(crate) fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions) -> Result<(), Error> {
+pub(crate) fn write(scene: &Scene, out: &mut (impl Write + Seek), options: &WriteOptions) -> Result<(), Error> {
     let unsupported = |reason: String| Error::Unsupported { format: Format::Fbx, reason };
     // An empty skeleton is no skeleton: what the reader gives for a file of markers only.
     let scene = Scene { skeleton: scene.skeleton.filter(|(s, m)| !(s.is_empty() && m.joint_count == 0)), ..*scene };
@@ -75,13 +76,14 @@ pub(crate) fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions)
     let mut duration = 0.0f64;
     if let Some((skeleton, motion)) = scene.skeleton {
         duration = duration.max(last_frame_time(motion.frame_count(), motion.frame_rate));
-        doc.skeleton(skeleton, motion, &space, layer);
+        doc.skeleton(skeleton, motion, space, layer);
     }
     if let Some(take) = scene.markers {
         duration = duration.max(last_frame_time(take.frames, take.frame_rate));
-        doc.markers(take, &space, layer);
+        doc.markers(take, space, layer);
     }
     let stop = ktime(duration);
+    let definitions = definitions(&doc, scene.skeleton.is_some());
 
     let mut objects = std::mem::take(&mut doc.attributes);
     objects.append(&mut doc.models);
@@ -106,7 +108,7 @@ pub(crate) fn write(scene: &Scene, out: &mut impl Write, options: &WriteOptions)
         global_settings(&space, rate, stop),
         documents(doc.id()),
         Node::new("References", vec![]),
-        definitions(&doc, scene.skeleton.is_some()),
+        definitions,
         Node::new("Objects", vec![]).with_all(objects),
         Node::new("Connections", vec![]).with_all(doc.connections),
         Node::new("Takes", vec![]).with(Node::value("Current", TAKE)).with(
@@ -128,6 +130,7 @@ fn ktime(seconds: f64) -> i64 {
 }
 
 /// The file's unit and axes, and the conversion from ours into them.
+#[derive(Clone, Copy)]
 struct Space {
     unit: LengthUnit,
     up: UpAxis,
@@ -207,16 +210,26 @@ fn unwrap_euler(a: [f64; 3], prev: [f64; 3]) -> [f64; 3] {
     if d2 < d1 { c2 } else { c1 }
 }
 
-/// Objects and connections gathered for the file.
+/// Objects and connections gathered for the file; curves borrow the scene (`'a`) and are
+/// made as they are written.
 #[derive(Default)]
-struct Document {
+struct Document<'a> {
     next_id: i64,
-    attributes: Vec<Node>,
-    models: Vec<Node>,
-    pose: Option<Node>,
-    curve_nodes: Vec<Node>,
-    curves: Vec<Node>,
-    connections: Vec<Node>,
+    attributes: Vec<Node<'a>>,
+    models: Vec<Node<'a>>,
+    pose: Option<Node<'a>>,
+    curve_nodes: Vec<Node<'a>>,
+    curves: Vec<Node<'a>>,
+    connections: Vec<Node<'a>>,
+}
+
+/// One curve's values, frame by frame, made when the file is written.
+type Curve<'a> = Box<dyn Fn() -> Vec<f32> + Send + Sync + 'a>;
+
+/// Every curve's key times: frame `f` at `f / rate` seconds, shared by the curves of a
+/// channel group (see [`Prop::Shared`]).
+fn key_times(frames: usize, rate: f64) -> Arc<Prop<'static>> {
+    Arc::new(Prop::I64s((0..frames).map(|f| ktime(f as f64 / rate)).collect()))
 }
 
 /// An animated property of a model: its curve node name, the property it drives and its
@@ -231,7 +244,7 @@ const TRANSLATION: Channel = Channel { node_name: "T", property: "Lcl Translatio
 const ROTATION: Channel = Channel { node_name: "R", property: "Lcl Rotation", items: &["d|X", "d|Y", "d|Z"] };
 const VISIBILITY: Channel = Channel { node_name: "Visibility", property: "Visibility", items: &["d|Visibility"] };
 
-impl Document {
+impl<'a> Document<'a> {
     fn id(&mut self) -> i64 {
         self.next_id += 1;
         self.next_id
@@ -281,42 +294,51 @@ impl Document {
         model
     }
 
-    /// One curve node driving `channel` of `model`, with a linear curve per item;
-    /// `values[item][frame]`.
-    fn animate(&mut self, layer: i64, model: i64, channel: &Channel, times: &[i64], values: Vec<Vec<f32>>) {
+    /// One curve node driving `channel` of `model` over `frames` keys at `times`, with a
+    /// linear curve per item: `values[item]`, starting at `defaults[item]`.
+    #[allow(clippy::too_many_arguments)]
+    fn animate(
+        &mut self,
+        layer: i64,
+        model: i64,
+        channel: &Channel,
+        times: &Arc<Prop<'static>>,
+        frames: usize,
+        defaults: &[f64],
+        values: Vec<Curve<'a>>,
+    ) {
         let node = self.id();
-        let defaults = values.iter().map(|v| v.first().copied().unwrap_or(0.0) as f64);
         self.curve_nodes.push(
             Node::new(
                 "AnimationCurveNode",
                 vec![Prop::I64(node), name_class(channel.node_name, "AnimCurveNode"), "".into()],
             )
             .with(properties(
-                channel.items.iter().zip(defaults).map(|(item, d)| p(item, "Number", "", "A", vec![Prop::F64(d)])),
+                channel.items.iter().zip(defaults).map(|(item, &d)| p(item, "Number", "", "A", vec![Prop::F64(d)])),
             )),
         );
         self.connect(node, layer, None);
         self.connect(node, model, Some(channel.property));
-        for (item, values) in channel.items.iter().zip(values) {
+        for ((item, values), &default) in channel.items.iter().zip(values).zip(defaults) {
             let curve = self.id();
             self.curves.push(
                 Node::new("AnimationCurve", vec![Prop::I64(curve), name_class("", "AnimCurve"), "".into()])
-                    .with(Node::value("Default", values.first().copied().unwrap_or(0.0) as f64))
+                    .with(Node::value("Default", default))
                     .with(Node::value("KeyVer", 4008i32))
-                    .with(Node::value("KeyTime", Prop::I64s(times.to_vec())))
-                    .with(Node::value("KeyValueFloat", Prop::F32s(values)))
+                    .with(Node::value("KeyTime", Prop::Shared(Arc::clone(times))))
+                    .with(Node::value("KeyValueFloat", Prop::Lazy(Arc::new(move || Prop::F32s(values())))))
                     .with(Node::value("KeyAttrFlags", Prop::I32s(vec![LINEAR_KEY_FLAGS])))
                     .with(Node::value("KeyAttrDataFloat", Prop::F32s(KEY_ATTR_DATA.to_vec())))
-                    .with(Node::value("KeyAttrRefCount", Prop::I32s(vec![times.len() as i32]))),
+                    .with(Node::value("KeyAttrRefCount", Prop::I32s(vec![frames as i32]))),
             );
             self.connect(curve, node, Some(item));
         }
     }
 
-    fn skeleton(&mut self, skeleton: &Skeleton, motion: &Motion, space: &Space, layer: i64) {
+    fn skeleton(&mut self, skeleton: &Skeleton, motion: &'a Motion, space: Space, layer: i64) {
         let n = skeleton.len();
         let frames = motion.frame_count();
-        let times: Vec<i64> = (0..frames).map(|f| ktime(f as f64 / motion.frame_rate)).collect();
+        let times = key_times(frames, motion.frame_rate);
         let rest = skeleton.rest_positions();
         let mut ids = Vec::with_capacity(n);
         let mut pose_nodes = Vec::with_capacity(n);
@@ -357,25 +379,31 @@ impl Document {
                 continue;
             }
             if moves {
-                let mut values = [(); 3].map(|_| Vec::with_capacity(frames)).to_vec();
-                for f in 0..frames {
-                    for (axis, v) in space.point(motion.translations[f * n + j]).into_iter().enumerate() {
-                        values[axis].push(v as f32);
-                    }
-                }
-                self.animate(layer, id, &TRANSLATION, &times, values);
+                let translation = move |axis: usize| -> Curve<'a> {
+                    Box::new(move || {
+                        (0..frames).map(|f| space.point(motion.translations[f * n + j])[axis] as f32).collect()
+                    })
+                };
+                let first = space.point(motion.translations[j]).map(|v| f64::from(v as f32));
+                self.animate(layer, id, &TRANSLATION, &times, frames, &first, (0..3).map(translation).collect());
             }
-            let mut values = [(); 3].map(|_| Vec::with_capacity(frames)).to_vec();
-            let mut prev: Option<[f64; 3]> = None;
-            for f in 0..frames {
-                let a = euler_xyz(space.rotation(motion.rotations[f * n + j])).map(f64::to_degrees);
-                let a = prev.map_or(a, |p| unwrap_euler(a, p));
-                prev = Some(a);
-                for (axis, v) in a.into_iter().enumerate() {
-                    values[axis].push(v as f32);
-                }
-            }
-            self.animate(layer, id, &ROTATION, &times, values);
+            // Each frame's angles are unwrapped against the previous frame's, so an axis's
+            // curve runs through all three.
+            let angles = move |f: usize| euler_xyz(space.rotation(motion.rotations[f * n + j])).map(f64::to_degrees);
+            let rotation = move |axis: usize| -> Curve<'a> {
+                Box::new(move || {
+                    let mut prev: Option<[f64; 3]> = None;
+                    (0..frames)
+                        .map(|f| {
+                            let a = prev.map_or(angles(f), |p| unwrap_euler(angles(f), p));
+                            prev = Some(a);
+                            a[axis] as f32
+                        })
+                        .collect()
+                })
+            };
+            let first = angles(0).map(|v| f64::from(v as f32));
+            self.animate(layer, id, &ROTATION, &times, frames, &first, (0..3).map(rotation).collect());
         }
         self.pose = Some(
             Node::new("Pose", vec![Prop::I64(self.id()), name_class("BindPose", "Pose"), "BindPose".into()])
@@ -386,44 +414,44 @@ impl Document {
         );
     }
 
-    fn markers(&mut self, take: &MarkerTake, space: &Space, layer: i64) {
+    fn markers(&mut self, take: &'a MarkerTake, space: Space, layer: i64) {
         let group = self.model(MARKERS_GROUP, "Null", 0, [0.0; 3], [false; 3]);
         let count = take.labels.len();
         let frames = take.frames;
-        let times: Vec<i64> = (0..frames).map(|f| ktime(f as f64 / take.frame_rate)).collect();
+        let times = key_times(frames, take.frame_rate);
         for (m, label) in take.labels.iter().enumerate() {
-            let valid = |f: usize| take.valid[f * count + m];
+            let valid = move |f: usize| take.valid[f * count + m];
             // Unmeasured frames hold the last measured position (the first one before any
             // was measured), so the curve stays where the marker was last seen; a
             // visibility curve says which frames were measured.
             let first = (0..frames).find(|&f| valid(f));
-            let mut held = first.map_or(Vec3::ZERO, |f| take.positions[f * count + m]);
-            let mut values = [(); 3].map(|_| Vec::with_capacity(frames)).to_vec();
-            for f in 0..frames {
-                if valid(f) {
-                    held = take.positions[f * count + m];
-                }
-                for (axis, v) in space.point(held).into_iter().enumerate() {
-                    values[axis].push(v as f32);
-                }
-            }
+            let start = first.map_or(Vec3::ZERO, |f| take.positions[f * count + m]);
+            let position = move |axis: usize| -> Curve<'a> {
+                Box::new(move || {
+                    let mut held = start;
+                    (0..frames)
+                        .map(|f| {
+                            if valid(f) {
+                                held = take.positions[f * count + m];
+                            }
+                            space.point(held)[axis] as f32
+                        })
+                        .collect()
+                })
+            };
             let occluded = (0..frames).any(|f| !valid(f));
             let name = clean_name(label, "marker", m);
-            let start = values.iter().map(|v| v.first().copied().unwrap_or(0.0) as f64).collect::<Vec<_>>();
-            let id = self.model(
-                &name,
-                "Null",
-                group,
-                [start[0], start[1], start[2]],
-                [frames > 0, false, occluded && frames > 0],
-            );
+            let start = space.point(start).map(|v| f64::from(v as f32));
+            let id = self.model(&name, "Null", group, start, [frames > 0, false, occluded && frames > 0]);
             if frames == 0 {
                 continue;
             }
-            self.animate(layer, id, &TRANSLATION, &times, values);
+            self.animate(layer, id, &TRANSLATION, &times, frames, &start, (0..3).map(position).collect());
             if occluded {
-                let visible = (0..frames).map(|f| if valid(f) { 1.0 } else { 0.0 }).collect();
-                self.animate(layer, id, &VISIBILITY, &times, vec![visible]);
+                let visible: Curve<'a> =
+                    Box::new(move || (0..frames).map(|f| if valid(f) { 1.0 } else { 0.0 }).collect());
+                let first = if valid(0) { 1.0 } else { 0.0 };
+                self.animate(layer, id, &VISIBILITY, &times, frames, &[first], vec![visible]);
             }
         }
     }
@@ -438,7 +466,7 @@ fn clean_name(name: &str, kind: &str, index: usize) -> String {
 }
 
 /// `name` + `\0\x01` + `class`: how binary FBX spells an object's name.
-fn name_class(name: &str, class: &str) -> Prop {
+fn name_class(name: &str, class: &str) -> Prop<'static> {
     let mut s = name.as_bytes().to_vec();
     s.extend_from_slice(b"\x00\x01");
     s.extend_from_slice(class.as_bytes());
@@ -446,13 +474,13 @@ fn name_class(name: &str, class: &str) -> Prop {
 }
 
 /// A `P` record of a `Properties70` block.
-fn p(name: &str, kind: &str, label: &str, flags: &str, values: Vec<Prop>) -> Node {
+fn p(name: &str, kind: &str, label: &str, flags: &str, values: Vec<Prop<'static>>) -> Node<'static> {
     let mut props = vec![name.into(), kind.into(), label.into(), flags.into()];
     props.extend(values);
     Node::new("P", props)
 }
 
-fn properties(props: impl IntoIterator<Item = Node>) -> Node {
+fn properties<'a>(props: impl IntoIterator<Item = Node<'a>>) -> Node<'a> {
     Node::new("Properties70", vec![]).with_all(props)
 }
 
@@ -460,7 +488,7 @@ fn creator() -> String {
     format!("mocap-formats {}", env!("CARGO_PKG_VERSION"))
 }
 
-fn header_extension() -> Node {
+fn header_extension() -> Node<'static> {
     let stamp = [
         ("Version", 1000),
         ("Year", 1970),
@@ -506,7 +534,7 @@ fn header_extension() -> Node {
         )
 }
 
-fn global_settings(space: &Space, rate: f64, stop: i64) -> Node {
+fn global_settings(space: &Space, rate: f64, stop: i64) -> Node<'static> {
     // Our right, up and front (X, Z, -Y) as the file names them.
     let (coord, coord_sign) = space.axis(Vec3::X);
     let (up, up_sign) = space.axis(Vec3::Z);
@@ -534,7 +562,7 @@ fn global_settings(space: &Space, rate: f64, stop: i64) -> Node {
     ]))
 }
 
-fn documents(id: i64) -> Node {
+fn documents(id: i64) -> Node<'static> {
     Node::new("Documents", vec![]).with(Node::value("Count", 1i32)).with(
         Node::new("Document", vec![Prop::I64(id), "Scene".into(), "Scene".into()])
             .with(properties([
@@ -546,9 +574,9 @@ fn documents(id: i64) -> Node {
 }
 
 /// An object type's property template: the class it describes and its default properties.
-type Template = (&'static str, Vec<Node>);
+type Template = (&'static str, Vec<Node<'static>>);
 
-fn definitions(doc: &Document, skeletal: bool) -> Node {
+fn definitions(doc: &Document, skeletal: bool) -> Node<'static> {
     let v3 = |x: f64, y: f64, z: f64| vec![Prop::F64(x), Prop::F64(y), Prop::F64(z)];
     let model = [
         p("RotationOrder", "enum", "", "", vec![Prop::I32(0)]),
