@@ -622,13 +622,14 @@ pub unsafe extern "C" fn mocap_solve(
                 solved.ignored.join(", ")
             ));
         }
+        let clean = solved.clean_markers(&take.take).map_err(model_failure)?;
         let result = MocapResult {
             joint_names: c_strings(solved.skeleton.joints.iter().map(|j| &j.name)),
-            marker_labels: c_strings(&solved.clean_markers.labels),
+            marker_labels: c_strings(&clean.take.labels),
             warnings: c_strings(&warnings),
             skeleton: solved.skeleton,
             motion: solved.motion,
-            clean_markers: solved.clean_markers,
+            clean_markers: clean.take,
             input: Some(Arc::clone(&take.take)),
         };
         into_out(out_result, result);

@@ -84,18 +84,11 @@ pub struct SolvedCapture {
     pub skeleton: Skeleton,
     /// Local rotations and the root's path, every frame of the capture at its rate.
     pub motion: Motion,
-    /// The clean markers: the capture's labels, frames and rate; the model's markers
-    /// skinned from the solved skeleton (gaps filled, every frame valid), other points
-    /// passed through as captured. Residuals hold the solve's distance from each captured
-    /// position, metres (0 where the capture had no position).
-    pub clean_markers: MarkerTake,
-    /// Per frame and per label of the capture: confidence in [0, 1] that the clean marker
-    /// is where the true one is (the paper's equation 3-5 of its distance to the captured
-    /// position; 0 where the capture had none; 1 for points passed through).
-    pub confidence: Vec<f32>,
     /// The marker configuration: for each model marker, its joints, weights and offsets
     /// (in the joint's rest frame, metres).
     pub configuration: Vec<Vec<Influence>>,
+    /// For each model marker, the capture's column (label index) that holds it.
+    pub columns: Vec<Option<usize>>,
     /// Model markers found in the capture: (model name, capture label).
     pub matched: Vec<(String, String)>,
     /// Model markers the capture lacks (solved as always occluded).
@@ -117,10 +110,43 @@ impl SolvedCapture {
             .collect()
     }
 
-    /// Mean confidence of each capture label over the take.
+    /// The clean markers of `capture`, the take this solve came from: made on request, as
+    /// a take's worth of them is as large as the capture itself.
+    ///
+    /// # Errors
+    /// If `capture` has other frames or labels than the take that was solved.
+    pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
+        let solved = self.motion.frame_count();
+        if capture.frames != solved || self.columns.iter().flatten().any(|&c| c >= capture.labels.len()) {
+            return Err(ModelError::Incompatible(format!(
+                "clean markers need the capture that was solved ({solved} frames); got {} frames of {} labels",
+                capture.frames,
+                capture.labels.len()
+            )));
+        }
+        Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
+    }
+}
+
+/// A solve's clean markers, with the confidence in each.
+#[derive(Clone, Debug)]
+pub struct CleanMarkers {
+    /// The capture's labels, frames and rate; the model's markers skinned from the solved
+    /// skeleton (gaps filled, every frame valid), other points passed through as captured.
+    /// Residuals hold the solve's distance from each captured position, metres (0 where
+    /// the capture had no position).
+    pub take: MarkerTake,
+    /// Per frame and per label: confidence in [0, 1] that the clean marker is where the
+    /// true one is (the paper's equation 3-5 of its distance to the captured position; 0
+    /// where the capture had none; 1 for points passed through).
+    pub confidence: Vec<f32>,
+}
+
+impl CleanMarkers {
+    /// Mean confidence of each label over the take.
     pub fn mean_confidence(&self) -> Vec<f32> {
-        let n = self.clean_markers.labels.len();
-        let frames = self.clean_markers.frames.max(1) as f32;
+        let n = self.take.labels.len();
+        let frames = self.take.frames.max(1) as f32;
         (0..n).map(|m| self.confidence.iter().skip(m).step_by(n.max(1)).sum::<f32>() / frames).collect()
     }
 }
@@ -224,23 +250,27 @@ impl Model {
         let (markers, valid) = gather(&at_rate, &labels.columns);
         drop(at_rate);
         let (skeleton, motion, configuration) = match self {
-            Model::MocapSolver(s) => s.solve_markers(&markers, &valid)?,
+            // The markers go before the motion is built: an hour of each is 100 MB.
+            Model::MocapSolver(s) => {
+                let poses = s.solve_poses(&markers, &valid)?;
+                drop((markers, valid));
+                s.animation(poses)
+            }
             Model::Holden(h) => {
                 let smoothing = if options.smoothing { h.card.smoothing } else { None };
-                h.solve_markers(&markers, &valid, smoothing)?
+                let solved = h.solve_markers(&markers, &valid, smoothing)?;
+                drop((markers, valid));
+                solved
             }
         };
-        drop((markers, valid));
         let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
         fit_frame_count(&mut motion, take.frames);
-        let (clean_markers, confidence) = clean_markers(take, &labels.columns, &skeleton, &motion, &configuration);
         Ok(SolvedCapture {
             solver: self.kind(),
             skeleton,
             motion,
-            clean_markers,
-            confidence,
             configuration,
+            columns: labels.columns,
             matched: labels.matched,
             missing: labels.missing,
             ignored: labels.ignored,
@@ -318,7 +348,7 @@ fn clean_markers(
     skeleton: &Skeleton,
     motion: &Motion,
     configuration: &[Vec<Influence>],
-) -> (MarkerTake, Vec<f32>) {
+) -> CleanMarkers {
     let mut clean = take.clone();
     let n = take.labels.len();
     let mut confidence = vec![1.0f32; take.frames * n];
@@ -335,7 +365,7 @@ fn clean_markers(
             clean.residuals[i] = if distance.is_finite() { distance } else { 0.0 };
         }
     }
-    (clean, confidence)
+    CleanMarkers { take: clean, confidence }
 }
 
 /// One marker by linear blend skinning: `sum_k w_k (R_k offset_k + p_k)`.

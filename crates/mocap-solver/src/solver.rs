@@ -339,14 +339,21 @@ fn pass_spans(frames: usize, window: usize) -> Vec<(usize, Vec<WindowSpan>)> {
 /// them once per pass instead cost twice as much (O2 was two thirds of a whole solve) for
 /// network inputs that differ only in which half-window's statistics judged a cell.
 /// Windows are cleaned a chunk at a time, in parallel, so only a chunk's copies exist.
-fn clean_whole_take(markers: &[Vec3], valid: &[bool], m: usize, normalisation: &Normalisation) -> CleanedWindow {
+/// Which cells were outliers and which were filled is kept only `for_training`.
+fn clean_whole_take(
+    markers: &[Vec3],
+    valid: &[bool],
+    m: usize,
+    normalisation: &Normalisation,
+    for_training: bool,
+) -> CleanedTake {
     let cells = markers.len();
-    let mut whole = CleanedWindow {
-        markers: vec![Vec3::ZERO; cells],
+    let flags = if for_training { cells } else { 0 };
+    let mut whole = CleanedTake {
+        changed: Vec::new(),
         valid: vec![false; cells],
-        outliers: vec![false; cells],
-        filled: vec![false; cells],
-        reference_frame: None,
+        outliers: vec![false; flags],
+        filled: vec![false; flags],
     };
     let config = normalisation.outlier_config();
     for chunk in window_spans(cells / m, normalisation.window).chunks(CHUNK_WINDOWS) {
@@ -360,13 +367,44 @@ fn clean_whole_take(markers: &[Vec3], valid: &[bool], m: usize, normalisation: &
         for (span, c) in chunk.iter().zip(cleaned) {
             let offset = (span.owned.start - span.frames.start) * m;
             let to = span.owned.start * m..span.owned.end * m;
-            whole.markers[to.clone()].copy_from_slice(&c.markers[offset..]);
+            whole.changed.extend(
+                to.clone()
+                    .zip(&c.markers[offset..])
+                    .filter(|&(cell, p)| *p != markers[cell])
+                    .map(|(cell, p)| (cell, *p)),
+            );
             whole.valid[to.clone()].copy_from_slice(&c.valid[offset..]);
-            whole.outliers[to.clone()].copy_from_slice(&c.outliers[offset..]);
-            whole.filled[to].copy_from_slice(&c.filled[offset..]);
+            if for_training {
+                whole.outliers[to.clone()].copy_from_slice(&c.outliers[offset..]);
+                whole.filled[to].copy_from_slice(&c.filled[offset..]);
+            }
         }
     }
     whole
+}
+
+/// A take with its outliers handled ([`clean_whole_take`]): the positions it changed (filled
+/// gaps, replaced outliers; a few cells in ten) rather than a second copy of every
+/// position, which for an hour-long take is a hundred megabytes.
+struct CleanedTake {
+    /// (cell, new position) of every cell whose position changed, in cell order.
+    changed: Vec<(usize, Vec3)>,
+    /// Per cell, as [`CleanedWindow`]'s fields (the last two empty but in training).
+    valid: Vec<bool>,
+    outliers: Vec<bool>,
+    filled: Vec<bool>,
+}
+
+impl CleanedTake {
+    /// The cleaned positions of `cells`, the take's `markers` there with the changes applied.
+    fn markers(&self, markers: &[Vec3], cells: std::ops::Range<usize>) -> Vec<Vec3> {
+        let mut out = markers[cells.clone()].to_vec();
+        let first = self.changed.partition_point(|&(cell, _)| cell < cells.start);
+        for &(cell, p) in self.changed[first..].iter().take_while(|&&(cell, _)| cell < cells.end) {
+            out[cell - cells.start] = p;
+        }
+        out
+    }
 }
 
 /// Outlier handling of both passes over a take, as training needs it: `(first frame,
@@ -377,7 +415,7 @@ fn clean_passes(
     m: usize,
     normalisation: &Normalisation,
 ) -> Vec<(usize, Vec<CleanedSpan>)> {
-    let whole = clean_whole_take(markers, valid, m, normalisation);
+    let whole = clean_whole_take(markers, valid, m, normalisation, true);
     pass_spans(markers.len() / m, normalisation.window)
         .into_iter()
         .map(|(start, spans)| {
@@ -386,7 +424,7 @@ fn clean_passes(
                 .map(|span| {
                     let cells = (start + span.frames.start) * m..(start + span.frames.end) * m;
                     let cleaned = CleanedWindow {
-                        markers: whole.markers[cells.clone()].to_vec(),
+                        markers: whole.markers(markers, cells.clone()),
                         valid: whole.valid[cells.clone()].to_vec(),
                         outliers: whole.outliers[cells.clone()].to_vec(),
                         filled: whole.filled[cells].to_vec(),
@@ -1295,16 +1333,20 @@ pub struct SolvedFrames {
     pub markers: Vec<Vec3>,
 }
 
-/// Windows are registered, encoded and decoded this many at a time, so that an hour-long
-/// take holds a few megabytes of network inputs and outputs at once, not gigabytes.
-const CHUNK_WINDOWS: usize = 1024;
+/// Windows are registered and encoded this many at a time, so that an hour-long take holds
+/// a few megabytes of network inputs at once, not gigabytes.
+const CHUNK_WINDOWS: usize = 256;
+
+/// Windows decoded at a time: a decoded window (its poses, its kinematics in the
+/// decoder's intermediates) is a hundred times the size of its input.
+const DECODE_WINDOWS: usize = 128;
 
 /// Windows per network batch.
 const BATCH_WINDOWS: usize = 128;
 
 /// One pass's windows, registered and encoded: each window's first frame and
 /// registration, and the solver's codes (skeleton, configuration, motion) by batch.
-type EncodedPass = (Vec<(usize, RigidTransform)>, Vec<(Tensor<2>, Tensor<2>, Tensor<2>)>);
+type EncodedPass = (Vec<(usize, RigidTransform)>, Vec<(Tensor<2>, Tensor<2>, TensorData)>);
 
 impl MocapSolverModel {
     /// Solves markers gathered in the model's order at the model's rate (frame-major,
@@ -1317,7 +1359,11 @@ impl MocapSolverModel {
         markers: &[Vec3],
         valid: &[bool],
     ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
-        let solved = self.solve_poses(markers, valid)?;
+        Ok(self.animation(self.solve_poses(markers, valid)?))
+    }
+
+    /// Solved poses as a skeleton, its motion and the marker configuration.
+    pub fn animation(&self, solved: SolvedPoses) -> (Skeleton, Motion, Vec<Vec<Influence>>) {
         let joints = self
             .card
             .joint_names
@@ -1327,13 +1373,20 @@ impl MocapSolverModel {
             .map(|((name, &parent), &offset)| Joint { name: name.clone(), parent, offset, end_site: None })
             .collect();
         let skeleton = Skeleton { joints };
-        let frames = solved.root.len();
-        let mut motion = Motion::rest(&skeleton, f64::from(self.card.frame_rate), frames);
-        motion.rotations = solved.local_rotations;
-        for (f, &r) in solved.root.iter().enumerate() {
-            motion.translations[f * solved.joints] = r;
-        }
-        Ok((skeleton, motion, solved.configuration))
+        // Built around the solve's rotations rather than over a rest pose's: an hour-long
+        // take's rotations are 80 MB.
+        let translations = solved
+            .root
+            .iter()
+            .flat_map(|&r| std::iter::once(r).chain(skeleton.joints[1..].iter().map(|j| j.offset)))
+            .collect();
+        let motion = Motion {
+            joint_count: solved.joints,
+            frame_rate: f64::from(self.card.frame_rate),
+            rotations: solved.local_rotations,
+            translations,
+        };
+        (skeleton, motion, solved.configuration)
     }
 
     /// [`MocapSolverModel::solve_poses`] with every frame's global joints and skinned
@@ -1391,8 +1444,7 @@ impl MocapSolverModel {
         let layout = card.layout();
         let inputs =
             RegistrationInputs { layout: &layout, reliability: Some(&self.reliability as &dyn ReliabilityModel) };
-        let CleanedWindow { markers: cleaned, valid: cleaned_valid, .. } =
-            clean_whole_take(&markers, &valid, m, &card.normalisation);
+        let cleaned = clean_whole_take(&markers, &valid, m, &card.normalisation, false);
         let device = &self.device;
         let width = shape.input_width();
 
@@ -1406,9 +1458,10 @@ impl MocapSolverModel {
                 let mut features = Vec::with_capacity(chunk.len() * width);
                 for span in chunk {
                     let cells = (start + span.frames.start) * m..(start + span.frames.end) * m;
-                    let local = normaliser.normalise(&cleaned[cells.clone()], &cleaned_valid[cells.clone()], m);
+                    let window = cleaned.markers(&markers, cells.clone());
+                    let local = normaliser.normalise(&window, &cleaned.valid[cells.clone()], m);
                     spans.push((start + span.frames.start, local.transform));
-                    features.extend(window_input(&local.markers, &cleaned_valid[cells]));
+                    features.extend(window_input(&local.markers, &cleaned.valid[cells]));
                 }
                 card.standardisers.input.apply(&mut features);
                 // A feature (a validity flag) nearly constant in training standardises to
@@ -1418,7 +1471,10 @@ impl MocapSolverModel {
                 for batch in features.chunks(BATCH_WINDOWS * width) {
                     let rows = batch.len() / width;
                     let x = Tensor::<2>::from_data(TensorData::new(batch.to_vec(), [rows, width]), device);
-                    batches.push(self.nets.solver.forward(x));
+                    let (zs, zc, zm) = self.nets.solver.forward(x);
+                    // Motion codes wait for the whole take's skeleton and configuration
+                    // codes: kept as f16, they are 50 MB an hour rather than 100.
+                    batches.push((zs, zc, zm.into_data().convert::<burn::tensor::f16>()));
                 }
             }
             Ok((spans, batches))
@@ -1430,7 +1486,7 @@ impl MocapSolverModel {
             spans.extend(s);
             batches.extend(b);
         }
-        drop((cleaned, cleaned_valid));
+        drop(cleaned);
         let n = spans.len();
         let decoder = Decoder::new(&shape, card.direct, &card.standardisers, device);
         // With aggregation, one skeleton and configuration for the take: the per-dimension
@@ -1455,10 +1511,20 @@ impl MocapSolverModel {
         let mut w_acc = vec![0.0f32; padded];
         let (offset_width, config_width) = (3 * j, 3 * m * shape.slots);
         let (mut offset_sum, mut config_sum) = (vec![0.0f32; offset_width], vec![0.0f32; config_width]);
-        let per_chunk = CHUNK_WINDOWS.div_ceil(BATCH_WINDOWS);
+        let per_chunk = DECODE_WINDOWS.div_ceil(BATCH_WINDOWS);
         let mut first_window = 0;
-        for group in batches.chunks(per_chunk) {
-            let zm = Tensor::cat(group.iter().map(|b| b.2.clone()).collect(), 0);
+        // Codes are dropped as they are decoded: a take's motion codes are a hundred
+        // megabytes an hour, and the blended poses grow as they go.
+        let mut codes = batches.into_iter();
+        loop {
+            let group: Vec<_> = codes.by_ref().take(per_chunk).collect();
+            if group.is_empty() {
+                break;
+            }
+            let zm = Tensor::cat(
+                group.iter().map(|b| Tensor::<2>::from_data(b.2.clone().convert::<f32>(), device)).collect(),
+                0,
+            );
             let rows = zm.dims()[0];
             let (skel_std, conf_std) = match &aggregated {
                 Some((skel, conf)) => (skel.clone().repeat_dim(0, rows), conf.clone().repeat_dim(0, rows)),
@@ -1507,10 +1573,9 @@ impl MocapSolverModel {
             }
             first_window += rows;
         }
-        drop(batches);
+        // Collected into the sums' own allocation (a Vec4 and a Quat have one layout).
         let mut local_rotations: Vec<Quat> =
-            rot_acc.iter().take(frames * j).map(|v| Quat::from_vec4(*v).normalize()).collect();
-        drop(rot_acc);
+            rot_acc.into_iter().take(frames * j).map(|v| Quat::from_vec4(v).normalize()).collect();
         let mut root: Vec<Vec3> = root_acc.iter().zip(&w_acc).take(frames).map(|(p, &w)| *p / w.max(1e-6)).collect();
         let window_positions = blend_positions
             .then(|| (0..frames * j).map(|c| pos_acc[c] / w_acc[c / j].max(1e-6)).collect::<Vec<Vec3>>());

@@ -7,7 +7,7 @@ use super::print_warnings;
 use anyhow::{Context, bail};
 use clap::Args;
 use mocap_formats::{Format, ReadOptions, Scene, WriteOptions};
-use mocap_solver::capture::{Model, SolveOptions, SolvedCapture, SolverKind};
+use mocap_solver::capture::{CleanMarkers, Model, SolveOptions, SolvedCapture, SolverKind};
 use mocap_synth::retarget::retarget;
 use mocap_synth::rig::{JointMap, Rig};
 use std::path::{Path, PathBuf};
@@ -109,12 +109,17 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     let scene = Scene { skeleton: Some((&solved.skeleton, &solved.motion)), markers };
     mocap_formats::write(&scene, &args.output, &WriteOptions::default())
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
-    if let Some(path) = &args.markers_out {
-        mocap_formats::write_markers(&solved.clean_markers, path, &WriteOptions::default())
+    // Clean markers are as large as the capture: made only when asked for.
+    let clean = match args.markers_out.is_some() || args.report.is_some() {
+        true => Some(solved.clean_markers(&file.take)?),
+        false => None,
+    };
+    if let (Some(path), Some(clean)) = (&args.markers_out, &clean) {
+        mocap_formats::write_markers(&clean.take, path, &WriteOptions::default())
             .with_context(|| format!("{}: cannot write", path.display()))?;
     }
-    if let Some(path) = &args.report {
-        let json = serde_json::to_string_pretty(&report(&args.input, &solved)).expect("a report serialises");
+    if let (Some(path), Some(clean)) = (&args.report, &clean) {
+        let json = serde_json::to_string_pretty(&report(&args.input, &solved, clean)).expect("a report serialises");
         mocap_formats::write_atomically(path, |out| {
             use std::io::Write;
             out.write_all(json.as_bytes()).map_err(mocap_formats::Error::from)
@@ -234,9 +239,9 @@ fn truth_error(
 }
 
 /// What `--report` writes.
-fn report(input: &Path, solved: &SolvedCapture) -> serde_json::Value {
-    let confidence = solved.mean_confidence();
-    let labels = &solved.clean_markers.labels;
+fn report(input: &Path, solved: &SolvedCapture, clean: &CleanMarkers) -> serde_json::Value {
+    let confidence = clean.mean_confidence();
+    let labels = &clean.take.labels;
     let joint_names: Vec<&str> = solved.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
     serde_json::json!({
         "input": input.display().to_string(),
@@ -264,7 +269,7 @@ fn report(input: &Path, solved: &SolvedCapture) -> serde_json::Value {
             .collect::<serde_json::Map<String, serde_json::Value>>(),
         "confidence": {
             "labels": labels,
-            "per_frame": solved.confidence.chunks(labels.len().max(1)).collect::<Vec<_>>(),
+            "per_frame": clean.confidence.chunks(labels.len().max(1)).collect::<Vec<_>>(),
         },
     })
 }
