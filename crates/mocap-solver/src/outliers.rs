@@ -524,7 +524,8 @@ fn levenberg_marquardt(start: Vec3, partners: &[(Vec3, f32, f64)], iterations: u
                 let moved = step.iter().map(|s| s * s).sum::<f64>().sqrt();
                 (x, current) = (candidate, c);
                 lambda = (lambda / 3.0).max(1e-12);
-                improved = moved > 1e-9;
+                // A step under a micrometre ends it: positions are kept as f32 metres.
+                improved = moved > 1e-6;
                 break;
             }
             lambda *= 4.0;
