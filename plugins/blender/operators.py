@@ -12,6 +12,9 @@ from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from . import native, scene
 
+KEYFRAMES_HELP = ("Key every marker at every frame (editable, but seconds per minute of capture) "
+                  "instead of playing the take through geometry nodes")
+
 UNIT_ITEMS = (
     ("AUTO", "As the File Says", "The unit the file declares"),
     ("MM", "Millimetres", ""),
@@ -59,9 +62,10 @@ class _Progress:
             self.wm.progress_end()
 
 
-def import_markers(context, filepath, units="AUTO", update_scene_fps=True, report=print):
-    """Reads a C3D/TRC file through the library and builds its marker cloud; returns the
-    cloud's parent empty (selected and active)."""
+def import_markers(context, filepath, units="AUTO", update_scene_fps=True, keyframes=False, report=print):
+    """Reads a C3D/TRC file through the library and builds its marker cloud (played by
+    geometry nodes, or keyed with ``keyframes``); returns the cloud's parent empty (selected
+    and active)."""
     t0 = time.perf_counter()
     take = library().load_take(filepath, unit=units)
     xyz, valid = take.positions()
@@ -76,7 +80,7 @@ def import_markers(context, filepath, units="AUTO", update_scene_fps=True, repor
     name = os.path.splitext(os.path.basename(filepath))[0]
     parent = scene.build_marker_cloud(
         context, name, take.labels, xyz, valid, rate, float(first), scene_fps,
-        scale=blender_units_per_metre(context), source=filepath,
+        scale=blender_units_per_metre(context), source=filepath, keyframes=keyframes,
     )
     if update_scene_fps and frames:
         sc.frame_start = int(first)
@@ -144,11 +148,12 @@ class MOCAP_OT_import_markers(bpy.types.Operator, ImportHelper):
     units: EnumProperty(name="Units", items=UNIT_ITEMS, default="AUTO")
     update_scene_fps: BoolProperty(name="Set Scene Frame Rate", default=True,
                                    description="Set the scene's frame rate and range to the take's")
+    keyframes: BoolProperty(name="Keyframes", default=False, description=KEYFRAMES_HELP)
 
     def execute(self, context):
         try:
             import_markers(context, self.filepath, units=self.units, update_scene_fps=self.update_scene_fps,
-                           report=self.report)
+                           keyframes=self.keyframes, report=self.report)
         except (native.MocapError, OSError, ValueError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
@@ -221,6 +226,7 @@ class MocapSettings(bpy.types.PropertyGroup):
     units: EnumProperty(name="Units", items=UNIT_ITEMS, default="AUTO",
                         description="The length unit of imported files")
     update_scene_fps: BoolProperty(name="Set Scene Frame Rate", default=True)
+    keyframes: BoolProperty(name="Keyframes", default=False, description=KEYFRAMES_HELP)
     model_path: StringProperty(name="Model", subtype="DIR_PATH", default="",
                                description="A trained model folder; empty: the shipped model")
     clean_markers: BoolProperty(name="Clean Markers", default=False)

@@ -18,9 +18,11 @@ class MOCAP_PT_main(bpy.types.Panel):
         col = layout.column(align=True)
         col.prop(settings, "units")
         col.prop(settings, "update_scene_fps")
+        col.prop(settings, "keyframes")
         op = col.operator(MOCAP_OT_import_markers.bl_idname, icon="IMPORT")
         op.units = settings.units
         op.update_scene_fps = settings.update_scene_fps
+        op.keyframes = settings.keyframes
 
         col = layout.column(align=True)
         col.prop(settings, "model_path")

@@ -1,6 +1,14 @@
 """Scene building from arrays: marker clouds, armatures and their actions, keyed in bulk
 (``keyframe_points.add`` + ``foreach_set``, never frame by frame) for Blender 4.2 to 4.5.
 
+A marker cloud plays its take without keys: every frame's positions are the vertices of one
+mesh (the cloud's *samples*, set in one ``foreach_set``), a geometry-nodes modifier moves a
+mesh of one vertex per marker (the *player*) to the positions of the scene frame, and each
+marker empty is parented to its vertex. Blender spends about 40 ms per 100,000-key F-Curve,
+so keying 41 markers x 3 axes costs seconds where the samples take milliseconds. Keyframed
+empties remain an option (``keyframes=True``) for editing, and the fallback for takes too
+long for the player's 32-bit float index arithmetic.
+
 The array maths (gap filling, frame numbers, bone-space rotations) is plain numpy and is
 kept apart from the few ``bpy`` calls, so it can be checked without Blender.
 """
@@ -23,6 +31,12 @@ PROP_SOURCE = "mocap_source"  # file the take was read from
 PROP_LABEL = "mocap_label"  # on a marker empty: its label in the take
 PROP_GAPS = "mocap_gaps"  # on a marker empty: [frames, start, end, start, end...]: where it was not measured
 PROP_INDEX = "mocap_index"  # on a marker empty: its column in the take
+PROP_SAMPLES = "mocap_samples"  # on a cloud's player mesh: the object whose vertices are its samples
+
+PLAYER_GROUP = "mocap_marker_player"
+# The player finds a sample at index frame * markers + marker in float arithmetic, exact up
+# to 2**24: longer takes are keyed instead.
+PLAYER_CELLS = 1 << 24
 
 
 # --- plain numpy ------------------------------------------------------------------------
@@ -240,11 +254,12 @@ def link(context, obj):
 
 
 def build_marker_cloud(
-    context, name, labels, xyz, valid, rate, start, scene_fps, scale=1.0, source="", size=0.015
+    context, name, labels, xyz, valid, rate, start, scene_fps, scale=1.0, source="", size=0.015, keyframes=False
 ):
-    """A parent empty with one animated sphere empty per marker (location keys at every
-    frame, gaps holding the last measured position and recorded in ``mocap_gaps``).
-    Returns the parent. xyz: (F, M, 3) metres; valid: (F, M) bool."""
+    """A parent empty with one animated sphere empty per marker (gaps holding the last
+    measured position and recorded in ``mocap_gaps``), played by geometry nodes or, with
+    ``keyframes``, keyed at every frame (see the module documentation). Returns the parent.
+    xyz: (F, M, 3) metres; valid: (F, M) bool."""
     frames = xyz.shape[0]
     parent = link(context, bpy.data.objects.new(name, None))
     parent.empty_display_type = "PLAIN_AXES"
@@ -257,22 +272,138 @@ def build_marker_cloud(
     parent[PROP_FRAMES] = int(frames)
     parent[PROP_SCALE] = float(scale)
     parent[PROP_SOURCE] = str(source)
-    times = frame_numbers(frames, rate, scene_fps, start)
     filled = fill_gaps(xyz, valid) * np.float32(scale)
+    played = not keyframes and 0 < frames * len(labels) <= PLAYER_CELLS
+    holder = build_player(context, name, filled, parent, start, step) if played else parent
+    times = frame_numbers(frames, rate, scene_fps, start)
     for m, label in enumerate(labels):
         empty = link(context, bpy.data.objects.new(label, None))
         empty.empty_display_type = "SPHERE"
         empty.empty_display_size = size
-        empty.parent = parent
+        empty.parent = holder
         empty[PROP_LABEL] = label
         empty[PROP_INDEX] = m
         empty[PROP_GAPS] = [frames] + gap_runs(valid[:, m])  # never empty: an ID property needs a type
-        if frames == 0:
-            continue
-        _, fcurve = new_action(empty, "%s|%s" % (name, label))
-        for c in range(3):
-            key_fcurve(fcurve("location", c, "Object Transforms"), times, filled[:, m, c])
+        if played:
+            empty.parent_type = "VERTEX"
+            empty.parent_vertices = (m, 0, 0)
+        elif frames:
+            _, fcurve = new_action(empty, "%s|%s" % (name, label))
+            for c in range(3):
+                key_fcurve(fcurve("location", c, "Object Transforms"), times, filled[:, m, c])
     return parent
+
+
+def build_player(context, name, filled, parent, start, step):
+    """The samples mesh of a take (F, M, 3 positions in Blender units) and its player, a
+    child of ``parent``; returns the player."""
+    frames, markers = filled.shape[:2]
+    samples = bpy.data.meshes.new(name + "_samples")
+    samples.vertices.add(frames * markers)
+    # The position attribute takes the whole array a hundred times faster than ``co``.
+    samples.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(filled).ravel())
+    samples_obj = bpy.data.objects.new(name + "_samples", samples)
+    mesh = bpy.data.meshes.new(name + "_player")
+    mesh.vertices.add(markers)
+    mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(filled[0]).ravel())
+    player = link(context, bpy.data.objects.new(name + "_player", mesh))
+    player.parent = parent
+    player[PROP_SAMPLES] = samples_obj
+    mod = player.modifiers.new("Marker Player", "NODES")
+    mod.node_group = player_group()
+    inputs = {i.name: i.identifier for i in mod.node_group.interface.items_tree
+              if i.item_type == "SOCKET" and i.in_out == "INPUT"}
+    for key, value in (("Samples", samples_obj), ("Start", float(start)), ("Step", float(step)),
+                       ("Frames", float(frames)), ("Markers", float(markers))):
+        mod[inputs[key]] = value
+    player.update_tag()
+    return player
+
+
+def player_group():
+    """The geometry-nodes group that moves a player's vertex ``i`` to sample
+    ``k * markers + i`` of its samples, ``k`` the take frame at the scene frame
+    (``(frame - start) / step``, held at the ends), interpolated between take frames."""
+    tree = bpy.data.node_groups.get(PLAYER_GROUP)
+    if tree is not None:
+        return tree
+    tree = bpy.data.node_groups.new(PLAYER_GROUP, "GeometryNodeTree")
+    io = tree.interface
+    io.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
+    io.new_socket("Samples", in_out="INPUT", socket_type="NodeSocketObject")
+    for key in ("Start", "Step", "Frames", "Markers"):
+        io.new_socket(key, in_out="INPUT", socket_type="NodeSocketFloat")
+    io.new_socket("Geometry", in_out="OUTPUT", socket_type="NodeSocketGeometry")
+    nodes, links = tree.nodes, tree.links
+    group_in, group_out = nodes.new("NodeGroupInput"), nodes.new("NodeGroupOutput")
+    arg = group_in.outputs
+
+    def node(kind, operation=None, *values):
+        n = nodes.new(kind)
+        if operation is not None:
+            n.operation = operation
+        for k, v in enumerate(values):
+            if isinstance(v, (int, float)):
+                n.inputs[k].default_value = v
+            else:
+                links.new(v, n.inputs[k])
+        return n.outputs[0]
+
+    def math(operation, *values):
+        return node("ShaderNodeMath", operation, *values)
+
+    frame = nodes.new("GeometryNodeInputSceneTime").outputs["Frame"]
+    last = math("SUBTRACT", arg["Frames"], 1.0)
+    at = math("MINIMUM", math("MAXIMUM", math("DIVIDE", math("SUBTRACT", frame, arg["Start"]), arg["Step"]), 0.0), last)
+    before = math("FLOOR", at)
+    after = math("MINIMUM", math("ADD", before, 1.0), last)
+    info = nodes.new("GeometryNodeObjectInfo")
+    links.new(arg["Samples"], info.inputs["Object"])
+    index = nodes.new("GeometryNodeInputIndex").outputs[0]
+    position = nodes.new("GeometryNodeInputPosition").outputs[0]
+
+    def sample(k):
+        n = nodes.new("GeometryNodeSampleIndex")
+        n.data_type, n.domain = "FLOAT_VECTOR", "POINT"
+        links.new(info.outputs["Geometry"], n.inputs["Geometry"])
+        links.new(position, n.inputs["Value"])
+        links.new(math("ADD", math("MULTIPLY", k, arg["Markers"]), index), n.inputs["Index"])
+        return n.outputs[0]
+
+    p0, p1 = sample(before), sample(after)
+    mix = nodes.new("ShaderNodeVectorMath")
+    mix.operation = "SCALE"
+    links.new(node("ShaderNodeVectorMath", "SUBTRACT", p1, p0), mix.inputs[0])
+    links.new(math("SUBTRACT", at, before), mix.inputs["Scale"])
+    moved = node("ShaderNodeVectorMath", "ADD", p0, mix.outputs[0])
+    set_position = nodes.new("GeometryNodeSetPosition")
+    links.new(arg["Geometry"], set_position.inputs["Geometry"])
+    links.new(moved, set_position.inputs["Position"])
+    links.new(set_position.outputs[0], group_out.inputs[0])
+    return tree
+
+
+def player_of(marker):
+    """The player a marker empty follows, or None (a keyed empty)."""
+    p = marker.parent
+    return p if p is not None and PROP_SAMPLES in p and marker.parent_type == "VERTEX" else None
+
+
+def cloud_of(marker):
+    """The cloud parent of a marker empty, or None."""
+    p = marker.parent
+    if p is not None and PROP_SAMPLES in p:
+        p = p.parent
+    return p if p is not None and PROP_CLOUD in p else None
+
+
+def player_samples(player):
+    """A player's samples: (F, M, 3) in Blender units."""
+    me = player[PROP_SAMPLES].data
+    markers = len(player.data.vertices)
+    out = np.empty(len(me.vertices) * 3, dtype=np.float32)
+    me.attributes["position"].data.foreach_get("vector", out)
+    return out.reshape(-1, markers, 3)
 
 
 def cloud_markers(objects):
@@ -281,9 +412,11 @@ def cloud_markers(objects):
     for obj in objects:
         members = [obj]
         if PROP_CLOUD in obj:
-            members = sorted((c for c in obj.children if PROP_LABEL in c), key=lambda c: c.get(PROP_INDEX, 0))
+            members = sorted((c for c in obj.children_recursive if PROP_LABEL in c),
+                             key=lambda c: c.get(PROP_INDEX, 0))
         for m in members:
-            if m.type == "EMPTY" and m.name not in seen and m.animation_data is not None:
+            animated = m.animation_data is not None or player_of(m) is not None
+            if m.type == "EMPTY" and m.name not in seen and animated:
                 seen.add(m.name)
                 out.append(m)
     return out
@@ -294,16 +427,25 @@ def take_arrays(markers, scene_fps):
     empties with location keys at regular frames): a dict of labels, xyz (F, M, 3) metres,
     valid (F, M), rate, start and step (scene frames), scale and the cloud parent (or None).
     The rate, start, step and scale come from the cloud parent, else the scene."""
-    cloud = next((m.parent for m in markers if m.parent is not None and PROP_CLOUD in m.parent), None)
+    cloud = next((cloud_of(m) for m in markers if cloud_of(m) is not None), None)
     rate = float(cloud[PROP_RATE]) if cloud else float(scene_fps)
     step = float(cloud[PROP_STEP]) if cloud else 1.0
     scale = float(cloud[PROP_SCALE]) if cloud else 1.0
-    tracks, lo, hi = [], None, None
+    tracks, lo, hi, played = [], None, None, {}
     for m in markers:
-        curves = {fc.array_index: fc for fc in object_fcurves(m) if fc.data_path == "location"}
-        if set(curves) != {0, 1, 2}:
-            raise ValueError("%s has no location keys" % m.name)
-        cols = [read_fcurve(curves[c]) for c in range(3)]
+        player = player_of(m)
+        if player is not None:
+            if player.name not in played:
+                played[player.name] = player_samples(player)
+            values = played[player.name][:, int(m[PROP_INDEX])]
+            home = cloud_of(m)
+            t = (float(home[PROP_START]) + np.arange(len(values)) * float(home[PROP_STEP])).astype(np.float32)
+            cols = [(t, values[:, c]) for c in range(3)]
+        else:
+            curves = {fc.array_index: fc for fc in object_fcurves(m) if fc.data_path == "location"}
+            if set(curves) != {0, 1, 2}:
+                raise ValueError("%s has no location keys" % m.name)
+            cols = [read_fcurve(curves[c]) for c in range(3)]
         tracks.append(cols)
         t = cols[0][0]
         if len(t):

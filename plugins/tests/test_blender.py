@@ -51,6 +51,11 @@ def extension(bpy_module, native_dir, tmp_path_factory):
     return installed
 
 
+def cloud_markers(cloud):
+    """The marker empties of a cloud, in the take's order."""
+    return sorted((o for o in cloud.children_recursive if "mocap_label" in o), key=lambda o: o["mocap_index"])
+
+
 def test_import_solve_export_against_the_cli(bpy_module, extension, take_path, cli, cli_world, lib, tmp_path):
     bpy = bpy_module
     ctx = bpy.context
@@ -62,20 +67,18 @@ def test_import_solve_export_against_the_cli(bpy_module, extension, take_path, c
     TIMES["import"] = time.perf_counter() - t0
     cloud = ctx.view_layer.objects.active
     assert cloud is not None and cloud.name == "cmu_85_02" and cloud.select_get()
-    markers = sorted(cloud.children, key=lambda o: o["mocap_index"])
+    markers = cloud_markers(cloud)
     assert [m["mocap_label"] for m in markers] == take.labels
     assert ctx.scene.render.fps / ctx.scene.render.fps_base == pytest.approx(take.frame_rate)
     assert (ctx.scene.frame_start, ctx.scene.frame_end) == (first, first + frames - 1)
-    # Marker keys are the file's positions on every measured frame.
+    # The markers play the file's positions on every measured frame, with no keys.
     xyz, valid = take.positions()
-    m = 5
-    addon_scene = importlib.import_module("bl_ext.user_default.mocap_solver.scene")
-    fcurves = {fc.array_index: fc for fc in addon_scene.object_fcurves(markers[m]) if fc.data_path == "location"}
-    assert len(fcurves[0].keyframe_points) == frames
+    assert all(m.animation_data is None for m in markers)
     for f in (0, frames // 2, frames - 1):
-        if valid[f, m]:
-            for c in range(3):
-                assert fcurves[c].evaluate(first + f) == pytest.approx(float(xyz[f, m, c]), abs=1e-6)
+        ctx.scene.frame_set(first + f)
+        for m in (0, 5, len(markers) - 1):
+            if valid[f, m]:
+                assert tuple(markers[m].matrix_world.translation) == pytest.approx(tuple(xyz[f, m]), abs=1e-5)
 
     t0 = time.perf_counter()
     assert bpy.ops.mocap.solve_selected() == {"FINISHED"}
@@ -123,13 +126,42 @@ def test_clean_markers_and_selected_empties(bpy_module, extension, take_path, li
     # Selecting the marker empties themselves (not their parent) solves the same take.
     for o in ctx.view_layer.objects.selected:
         o.select_set(False)
-    for child in cloud.children:
+    for child in cloud_markers(cloud):
         child.select_set(True)
     assert bpy.ops.mocap.solve_selected(clean_markers=True) == {"FINISHED"}
     arm = ctx.view_layer.objects.active
     assert arm.type == "ARMATURE" and arm.name.startswith("cmu_85_02_solved")
     clean = bpy.data.objects["cmu_85_02_clean"]
-    assert len(clean.children) == lib.load_take(take_path).marker_count
+    assert len(cloud_markers(clean)) == lib.load_take(take_path).marker_count
+
+
+def test_keyframed_markers_solve_like_played_ones(bpy_module, extension, take_path, lib):
+    bpy = bpy_module
+    ctx = bpy.context
+    take = lib.load_take(take_path)
+    frames, first = take.frame_count, take.first_frame
+    played = bpy.data.objects["cmu_85_02"]
+    assert bpy.ops.mocap.import_markers(filepath=take_path, keyframes=True) == {"FINISHED"}
+    keyed = ctx.view_layer.objects.active
+    assert keyed is not played
+    markers = cloud_markers(keyed)
+    # Keys are the file's positions on every measured frame.
+    xyz, valid = take.positions()
+    m = 5
+    addon_scene = importlib.import_module("bl_ext.user_default.mocap_solver.scene")
+    fcurves = {fc.array_index: fc for fc in addon_scene.object_fcurves(markers[m]) if fc.data_path == "location"}
+    assert len(fcurves[0].keyframe_points) == frames
+    for f in (0, frames // 2, frames - 1):
+        if valid[f, m]:
+            for c in range(3):
+                assert fcurves[c].evaluate(first + f) == pytest.approx(float(xyz[f, m, c]), abs=1e-6)
+    # Both clouds give the solver the same take.
+    fps = ctx.scene.render.fps / ctx.scene.render.fps_base
+    a = addon_scene.take_arrays(addon_scene.cloud_markers([played]), fps)
+    b = addon_scene.take_arrays(addon_scene.cloud_markers([keyed]), fps)
+    assert a["labels"] == b["labels"] and (a["rate"], a["start"], a["step"]) == (b["rate"], b["start"], b["step"])
+    assert np.array_equal(a["valid"], b["valid"])
+    assert np.array_equal(np.nan_to_num(a["xyz"]), np.nan_to_num(b["xyz"]))
 
 
 def test_errors_are_reported(bpy_module, extension, tmp_path):
