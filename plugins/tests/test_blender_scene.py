@@ -90,3 +90,47 @@ def test_keyed_armature_follows_forward_kinematics():
             worst = max(worst, float(np.abs(np.array(obj.pose.bones[n].head) / scale - wp[j]).max()))
     assert worst < 1e-6
     assert tuple(obj.animation_data.action.frame_range) == (10, 10 + frames - 1)
+
+
+def test_played_cloud_interpolates_and_survives_save_and_reload(tmp_path):
+    if os.environ.get("MOCAP_REQUIRE_BLENDER") != "1":
+        pytest.importorskip("bpy")
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    frames, markers, rng = 50, 4, np.random.default_rng(3)
+    xyz = rng.normal(size=(frames, markers, 3)).astype(np.float32)
+    valid = rng.random((frames, markers)) > 0.2
+    valid[:, 3] = False  # never measured: stays at the origin
+    # A 120 Hz take in a 30 fps scene from frame 5, centimetre units: four take frames per
+    # scene frame, a scene frame between keys halfway.
+    rate, fps, start, scale = 120.0, 30.0, 5.0, 100.0
+    name = scene.build_marker_cloud(bpy.context, "take", list("abcd"), xyz, valid, rate, start, fps, scale=scale).name
+    filled = scene.fill_gaps(xyz, valid) * scale
+    path = str(tmp_path / "played.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=path)
+    cloud = bpy.data.objects[name]
+    played = sorted((o for o in cloud.children_recursive if scene.PROP_LABEL in o), key=lambda o: o[scene.PROP_INDEX])
+    assert [o[scene.PROP_LABEL] for o in played] == list("abcd")
+    assert all(o.animation_data is None for o in played)
+    for scene_frame in (5.0, 6.0, 10.0, 17.0):
+        k = (scene_frame - start) * rate / fps  # the take frame: whole here
+        bpy.context.scene.frame_set(int(scene_frame))
+        for m, o in enumerate(played):
+            assert tuple(o.matrix_world.translation) == pytest.approx(tuple(filled[int(k), m]), abs=1e-4)
+    # Half a scene frame is two take frames on: between frames 5 and 6 the markers sit at
+    # take frame 2, and a subframe a quarter of the way between take frames interpolates.
+    bpy.context.scene.frame_set(5, subframe=0.5)
+    assert tuple(played[0].matrix_world.translation) == pytest.approx(tuple(filled[2, 0]), abs=1e-4)
+    bpy.context.scene.frame_set(5, subframe=0.0625)
+    expected = 0.75 * filled[0, 0] + 0.25 * filled[1, 0]
+    assert tuple(played[0].matrix_world.translation) == pytest.approx(tuple(expected), abs=1e-4)
+    # Beyond the take the markers hold its last frame; the solver reads the take back.
+    bpy.context.scene.frame_set(100)
+    assert tuple(played[1].matrix_world.translation) == pytest.approx(tuple(filled[-1, 1]), abs=1e-4)
+    data = scene.take_arrays(scene.cloud_markers([cloud]), fps)
+    assert (data["rate"], data["start"], data["step"], data["scale"]) == (rate, start, fps / rate, scale)
+    assert np.array_equal(data["valid"], valid)
+    assert np.allclose(data["xyz"][valid], xyz[valid], atol=1e-6)
