@@ -275,7 +275,7 @@ def build_marker_cloud(
     filled = fill_gaps(xyz, valid) * np.float32(scale)
     played = not keyframes and 0 < frames * len(labels) <= PLAYER_CELLS
     holder = build_player(context, name, filled, parent, start, step) if played else parent
-    times = frame_numbers(frames, rate, scene_fps, start)
+    times = None if played else frame_numbers(frames, rate, scene_fps, start)
     for m, label in enumerate(labels):
         empty = link(context, bpy.data.objects.new(label, None))
         empty.empty_display_type = "SPHERE"
@@ -439,6 +439,8 @@ def take_arrays(markers, scene_fps):
                 played[player.name] = player_samples(player)
             values = played[player.name][:, int(m[PROP_INDEX])]
             home = cloud_of(m)
+            if home is None:
+                raise ValueError("%s follows %s, which is no longer under its marker cloud" % (m.name, player.name))
             t = (float(home[PROP_START]) + np.arange(len(values)) * float(home[PROP_STEP])).astype(np.float32)
             cols = [(t, values[:, c]) for c in range(3)]
         else:

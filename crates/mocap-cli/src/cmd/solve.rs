@@ -110,10 +110,8 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     mocap_formats::write(&scene, &args.output, &WriteOptions::default())
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
     // Clean markers are as large as the capture: made only when asked for.
-    let clean = match args.markers_out.is_some() || args.report.is_some() {
-        true => Some(solved.clean_markers(&file.take)?),
-        false => None,
-    };
+    let clean =
+        (args.markers_out.is_some() || args.report.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
     if let (Some(path), Some(clean)) = (&args.markers_out, &clean) {
         mocap_formats::write_markers(&clean.take, path, &WriteOptions::default())
             .with_context(|| format!("{}: cannot write", path.display()))?;
