@@ -20,13 +20,15 @@ use crate::inference::{
     Aligned, HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise,
     score_reliability,
 };
-use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, clean_take, register_take};
+use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, normaliser, window_spans};
+use crate::outliers::{CleanedWindow, clean_window};
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
 use crate::smoothing::SavitzkyGolay;
 use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, MarkerSet};
 use mocap_synth::shard::{Split, TakeRecord};
+use rayon::prelude::*;
 use std::path::Path;
 
 /// The `kind` of a Holden-baseline [`ModelCard`].
@@ -206,32 +208,49 @@ impl HoldenModel {
         let frames = markers.len() / m;
         let layout = self.card.layout();
         let reliability = self.reliability.as_ref().map(|r| r as &dyn ReliabilityModel);
-        let windows = clean_take(markers, valid, m, &self.card.normalisation);
         let inputs = RegistrationInputs { layout: &layout, reliability };
-        let local = register_take(windows, m, self.card.normalisation.registration, inputs)
+        let mut normaliser = normaliser(self.card.normalisation.registration, &inputs)
             .map_err(|e| ModelError::Incompatible(e.to_string()))?;
-
-        let mut features = Vec::with_capacity(frames * 7 * m);
-        for w in &local {
-            let span = &w.cleaned.span;
-            for f in span.owned.clone() {
-                let cells = (f - span.frames.start) * m..(f - span.frames.start + 1) * m;
-                features.extend(holden_features(
-                    &w.local.markers[cells.clone()],
-                    &w.cleaned.cleaned.valid[cells],
-                    rest,
-                ));
-            }
-        }
+        let config = self.card.normalisation.outlier_config();
+        // Windows are cleaned, registered and run a chunk at a time, so an hour-long take
+        // holds a chunk's windows and features, not the whole take's (a gigabyte). The
+        // network still sees whole pieces of `PREDICT_FRAMES` frames counted from the
+        // take's start, whatever the chunks.
+        let (mut registered, mut registration) = (Vec::new(), Vec::new());
+        let mut features: Vec<f32> = Vec::new();
         let mut outputs = Vec::with_capacity(frames * 12 * j);
-        for chunk in features.chunks(4096 * 7 * m) {
-            outputs.extend(self.net.0.predict(chunk));
+        let piece = PREDICT_FRAMES * 7 * m;
+        for chunk in window_spans(frames, self.card.normalisation.window).chunks(CHUNK_WINDOWS) {
+            let cleaned: Vec<CleanedWindow> = chunk
+                .par_iter()
+                .map(|span| {
+                    let cells = span.frames.start * m..span.frames.end * m;
+                    clean_window(&markers[cells.clone()], &valid[cells], m, &config)
+                })
+                .collect();
+            for (span, cleaned) in chunk.iter().zip(cleaned) {
+                let local = normaliser.normalise(&cleaned.markers, &cleaned.valid, m);
+                for f in span.owned.clone() {
+                    let cells = (f - span.frames.start) * m..(f - span.frames.start + 1) * m;
+                    features.extend(holden_features(&local.markers[cells.clone()], &cleaned.valid[cells], rest));
+                }
+                registered.push((span.owned.clone(), local.transform));
+                registration.push(local.choice);
+            }
+            let whole = features.len() - features.len() % piece;
+            for chunk in features[..whole].chunks(piece) {
+                outputs.extend(self.net.0.predict(chunk));
+            }
+            features.drain(..whole);
+        }
+        if !features.is_empty() {
+            outputs.extend(self.net.0.predict(&features));
         }
         // Back to global coordinates before anything mixes frames of different windows.
-        for w in &local {
-            let inverse = w.local.transform.inverse();
+        for (owned, transform) in registered {
+            let inverse = transform.inverse();
             let r = glam::Mat3::from_quat(inverse.rotation);
-            for f in w.cleaned.span.owned.clone() {
+            for f in owned {
                 for joint in outputs[f * 12 * j..(f + 1) * 12 * j].chunks_mut(12) {
                     let rows = glam::Mat3::from_cols_array(&joint[..9].try_into().expect("9 values")).transpose();
                     let global = (r * rows).transpose().to_cols_array();
@@ -249,7 +268,7 @@ impl HoldenModel {
             global_rotations: Vec::with_capacity(frames * j),
             positions: Vec::with_capacity(frames * j),
             local_rotations: Vec::with_capacity(frames * j),
-            registration: local.iter().map(|w| w.local.choice).collect(),
+            registration,
         };
         for row in outputs.chunks(12 * j) {
             let global: Vec<Quat> = row.chunks(12).map(orthogonalise).collect();
@@ -275,6 +294,12 @@ impl HoldenModel {
         self.solve(markers, valid, &rest_markers(&set.meta, take), smoothing)
     }
 }
+
+/// Windows cleaned and registered at a time by [`HoldenModel::solve`].
+const CHUNK_WINDOWS: usize = 256;
+
+/// Frames the baseline's network runs at a time.
+const PREDICT_FRAMES: usize = 4096;
 
 /// The mean marker configuration (rest-pose marker positions) and mean joint rest offsets
 /// of `takes`: what a model assumes of a capture it knows nothing about.

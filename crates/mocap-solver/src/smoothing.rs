@@ -84,9 +84,19 @@ impl SavitzkyGolay {
     pub fn apply(&self, values: &mut [f32], channels: usize) {
         assert!(channels > 0 && values.len().is_multiple_of(channels), "not a whole number of frames");
         let frames = values.len() / channels;
-        let source = values.to_vec();
+        // The source rows already overwritten that later frames still read (the last
+        // `half_width` and the current one), rather than a copy of the whole take: an
+        // hour-long take's baseline output is a quarter of a gigabyte.
+        let slots = self.half_width + 1;
+        let mut ring = vec![0f32; slots * channels];
+        let mut row = vec![0f32; channels];
         let interior = self.weights(2 * self.half_width + 1, self.half_width);
         for f in 0..frames {
+            let slot = (f % slots) * channels;
+            ring[slot..slot + channels].copy_from_slice(&values[f * channels..(f + 1) * channels]);
+            let source = |g: usize, c: usize| {
+                if g <= f { ring[(g % slots) * channels + c] } else { values[g * channels + c] }
+            };
             let (start, end) = (f.saturating_sub(self.half_width), (f + self.half_width + 1).min(frames));
             let edge;
             let weights = if end - start == interior.len() {
@@ -95,10 +105,10 @@ impl SavitzkyGolay {
                 edge = self.weights(end - start, f - start);
                 &edge
             };
-            for c in 0..channels {
-                let v: f64 = (start..end).zip(weights).map(|(g, w)| w * f64::from(source[g * channels + c])).sum();
-                values[f * channels + c] = v as f32;
+            for (c, out) in row.iter_mut().enumerate() {
+                *out = (start..end).zip(weights).map(|(g, w)| w * f64::from(source(g, c))).sum::<f64>() as f32;
             }
+            values[f * channels..(f + 1) * channels].copy_from_slice(&row);
         }
     }
 }
@@ -123,6 +133,24 @@ mod tests {
         SavitzkyGolay { half_width: 5, order: 2 }.apply(&mut v, 1);
         for (a, b) in v.iter().zip(&original) {
             assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn smoothing_in_place_reads_every_frame_as_it_was() {
+        // Each output frame is the filter of the untouched input, as if read from a copy.
+        let filter = SavitzkyGolay { half_width: 3, order: 2 };
+        let (frames, channels) = (23, 2);
+        let input: Vec<f32> = (0..frames * channels).map(|i| ((i * 7919) % 101) as f32 / 10.0).collect();
+        let mut smoothed = input.clone();
+        filter.apply(&mut smoothed, channels);
+        for f in 0..frames {
+            let (start, end) = (f.saturating_sub(3), (f + 4).min(frames));
+            let weights = filter.weights(end - start, f - start);
+            for c in 0..channels {
+                let want: f64 = (start..end).zip(&weights).map(|(g, w)| w * f64::from(input[g * channels + c])).sum();
+                assert_eq!(smoothed[f * channels + c], want as f32, "frame {f}, channel {c}");
+            }
         }
     }
 

@@ -955,6 +955,14 @@ pub fn train_mocap_solver(
     if takes.is_empty() {
         return Err(ModelError::Incompatible("the data holds no training takes".into()));
     }
+    // A take shorter than a window makes no whole training window.
+    takes.retain(|t| t.frames() >= recipe.normalisation.window);
+    if takes.is_empty() {
+        return Err(ModelError::Incompatible(format!(
+            "no training take has {} frames (a window)",
+            recipe.normalisation.window
+        )));
+    }
     if recipe.max_takes > 0 && recipe.max_takes < takes.len() {
         let step = takes.len() as f64 / recipe.max_takes as f64;
         takes = (0..recipe.max_takes).map(|k| takes[(k as f64 * step) as usize]).collect();

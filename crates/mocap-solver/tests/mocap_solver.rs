@@ -110,3 +110,33 @@ fn shorter_than_a_window_is_padded_and_cut_back() {
     let solved = model.solve_frames(&take.raw[..20 * m], &take.valid[..20 * m]).unwrap();
     assert_eq!(solved.poses.root.len(), 20);
 }
+
+#[test]
+fn takes_shorter_than_a_window_are_left_out_of_training() {
+    let mut set = takes();
+    set.takes.iter_mut().for_each(|t| t.split = Split::Train);
+    let mut r = recipe();
+    for run in [&mut r.skeleton, &mut r.config, &mut r.motion, &mut r.solver] {
+        *run = tiny(2);
+    }
+    let window = r.normalisation.window;
+    // One take cut to less than a window: it would make a short window.
+    let (j, m) = (set.joint_count(), set.marker_count());
+    let short = &mut set.takes[0];
+    let frames = window - 3;
+    short.rotations.truncate(frames * j);
+    short.root_translation.truncate(frames);
+    for cells in [&mut short.clean, &mut short.raw] {
+        cells.truncate(frames * m);
+    }
+    short.valid.truncate(frames * m);
+    short.kind.truncate(frames * m);
+    short.ghosts.retain(|g| (g.frame as usize) < frames);
+    let (_, report) = train_mocap_solver(&set, &r, None, &mut |_, _| {}).unwrap();
+    assert_eq!(report.takes, set.takes.len() - 1);
+
+    // No take as long as a window: a clear error.
+    r.normalisation.window = 10 * set.takes.iter().map(|t| t.frames()).max().unwrap();
+    let Err(error) = train_mocap_solver(&set, &r, None, &mut |_, _| {}) else { panic!("trained with no whole window") };
+    assert!(error.to_string().contains("frames (a window)"), "{error}");
+}
