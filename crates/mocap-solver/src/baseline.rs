@@ -22,13 +22,15 @@ use crate::inference::{
 };
 use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, normaliser, window_spans};
 use crate::outliers::{CleanedWindow, clean_window};
-use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel};
+use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::smoothing::SavitzkyGolay;
 use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, MarkerSet};
 use mocap_synth::shard::{Split, TakeRecord};
 use rayon::prelude::*;
+use std::collections::VecDeque;
+use std::ops::Range;
 use std::path::Path;
 
 /// The `kind` of a Holden-baseline [`ModelCard`].
@@ -94,14 +96,31 @@ static RELIABILITY_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets
 pub struct SolvedTake {
     /// Joint count.
     pub joints: usize,
-    /// Global joint rotations.
-    pub global_rotations: Vec<Quat>,
     /// Global joint positions, metres.
     pub positions: Vec<Vec3>,
     /// Local joint rotations (relative to the parent).
     pub local_rotations: Vec<Quat>,
     /// How each window was registered.
     pub registration: Vec<FrameChoice>,
+}
+
+impl SolvedTake {
+    /// Global joint rotations, from the local ones (`parents`: the model's, parents first).
+    /// Not kept beside them: an hour-long take's are 80 MB that a capture's solve never reads.
+    pub fn global_rotations(&self, parents: &[Option<usize>]) -> Vec<Quat> {
+        let mut global: Vec<Quat> = Vec::with_capacity(self.local_rotations.len());
+        for frame in self.local_rotations.chunks(self.joints) {
+            let first = global.len();
+            for (k, (&local, parent)) in frame.iter().zip(parents).enumerate() {
+                global.push(match parent {
+                    Some(p) => global[first + p] * local,
+                    None => local,
+                });
+                debug_assert!(parent.is_none_or(|p| p < k), "parents come first");
+            }
+        }
+        global
+    }
 }
 
 impl HoldenModel {
@@ -212,13 +231,52 @@ impl HoldenModel {
         let mut normaliser = normaliser(self.card.normalisation.registration, &inputs)
             .map_err(|e| ModelError::Incompatible(e.to_string()))?;
         let config = self.card.normalisation.outlier_config();
-        // Windows are cleaned, registered and run a chunk at a time, so an hour-long take
-        // holds a chunk's windows and features, not the whole take's (a gigabyte). The
+        // Windows are cleaned, registered and run a chunk at a time, and their outputs
+        // smoothed and turned into joints as they come, so an hour-long take holds a
+        // chunk's windows, features and outputs, not the whole take's (a gigabyte). The
         // network still sees whole pieces of `PREDICT_FRAMES` frames counted from the
         // take's start, whatever the chunks.
-        let (mut registered, mut registration) = (Vec::new(), Vec::new());
+        let mut solved = SolvedTake {
+            joints: j,
+            positions: Vec::with_capacity(frames * j),
+            local_rotations: Vec::with_capacity(frames * j),
+            registration: Vec::new(),
+        };
+        let parents = &self.card.joint_parents;
+        let mut add_joints = |row: &[f32]| {
+            let global: Vec<Quat> = row.chunks(12).map(orthogonalise).collect();
+            solved.local_rotations.extend(local_rotations(&global, parents));
+            solved.positions.extend(row.chunks(12).map(|v| Vec3::new(v[9], v[10], v[11])));
+        };
+        let mut smoother = smoothing.map(|filter| filter.stream(12 * j, frames));
+        // Each predicted frame's window registration, in frame order.
+        let mut registered: VecDeque<(Range<usize>, RigidTransform)> = VecDeque::new();
+        let mut next_frame = 0;
+        let mut take_outputs = |mut outputs: Vec<f32>, registered: &mut VecDeque<(Range<usize>, RigidTransform)>| {
+            for row in outputs.chunks_mut(12 * j) {
+                // Back to global coordinates before anything mixes frames of different windows.
+                let (owned, transform) = registered.front().expect("every predicted frame's window is registered");
+                let inverse = transform.inverse();
+                let r = glam::Mat3::from_quat(inverse.rotation);
+                for joint in row.chunks_mut(12) {
+                    let rows = glam::Mat3::from_cols_array(&joint[..9].try_into().expect("9 values")).transpose();
+                    let global = (r * rows).transpose().to_cols_array();
+                    joint[..9].copy_from_slice(&global);
+                    let p = inverse.apply(Vec3::new(joint[9], joint[10], joint[11]));
+                    joint[9..].copy_from_slice(&p.to_array());
+                }
+                next_frame += 1;
+                if next_frame >= owned.end {
+                    registered.pop_front();
+                }
+                match smoother.as_mut() {
+                    Some(stream) => stream.push(row, &mut add_joints),
+                    None => add_joints(row),
+                }
+            }
+        };
+        let mut registration = Vec::new();
         let mut features: Vec<f32> = Vec::new();
-        let mut outputs = Vec::with_capacity(frames * 12 * j);
         let piece = PREDICT_FRAMES * 7 * m;
         for chunk in window_spans(frames, self.card.normalisation.window).chunks(CHUNK_WINDOWS) {
             let cleaned: Vec<CleanedWindow> = chunk
@@ -234,48 +292,19 @@ impl HoldenModel {
                     let cells = (f - span.frames.start) * m..(f - span.frames.start + 1) * m;
                     features.extend(holden_features(&local.markers[cells.clone()], &cleaned.valid[cells], rest));
                 }
-                registered.push((span.owned.clone(), local.transform));
+                registered.push_back((span.owned.clone(), local.transform));
                 registration.push(local.choice);
             }
             let whole = features.len() - features.len() % piece;
             for chunk in features[..whole].chunks(piece) {
-                outputs.extend(self.net.0.predict(chunk));
+                take_outputs(self.net.0.predict(chunk), &mut registered);
             }
             features.drain(..whole);
         }
         if !features.is_empty() {
-            outputs.extend(self.net.0.predict(&features));
+            take_outputs(self.net.0.predict(&features), &mut registered);
         }
-        // Back to global coordinates before anything mixes frames of different windows.
-        for (owned, transform) in registered {
-            let inverse = transform.inverse();
-            let r = glam::Mat3::from_quat(inverse.rotation);
-            for f in owned {
-                for joint in outputs[f * 12 * j..(f + 1) * 12 * j].chunks_mut(12) {
-                    let rows = glam::Mat3::from_cols_array(&joint[..9].try_into().expect("9 values")).transpose();
-                    let global = (r * rows).transpose().to_cols_array();
-                    joint[..9].copy_from_slice(&global);
-                    let p = inverse.apply(Vec3::new(joint[9], joint[10], joint[11]));
-                    joint[9..].copy_from_slice(&p.to_array());
-                }
-            }
-        }
-        if let Some(filter) = smoothing {
-            filter.apply(&mut outputs, 12 * j);
-        }
-        let mut solved = SolvedTake {
-            joints: j,
-            global_rotations: Vec::with_capacity(frames * j),
-            positions: Vec::with_capacity(frames * j),
-            local_rotations: Vec::with_capacity(frames * j),
-            registration,
-        };
-        for row in outputs.chunks(12 * j) {
-            let global: Vec<Quat> = row.chunks(12).map(orthogonalise).collect();
-            solved.local_rotations.extend(local_rotations(&global, &self.card.joint_parents));
-            solved.positions.extend(row.chunks(12).map(|v| Vec3::new(v[9], v[10], v[11])));
-            solved.global_rotations.extend(global);
-        }
+        solved.registration = registration;
         Ok(solved)
     }
 
@@ -317,9 +346,8 @@ pub fn mean_configuration(set: &TakeSet, takes: &[&TakeRecord]) -> (Vec<[f32; 3]
 
 impl HoldenModel {
     /// Solves markers already gathered in the model's order at the model's rate
-    /// (frame-major, invalid where unseen) with the model's mean marker configuration:
-    /// the skeleton is the model's, its bones scaled to the median solved lengths.
-    /// Returns the skeleton, its motion at the model's rate and the configuration.
+    /// (frame-major, invalid where unseen) with the model's mean marker configuration;
+    /// [`HoldenModel::animation`] makes the result a skeleton and its motion.
     ///
     /// # Errors
     /// If the shapes do not fit the model.
@@ -328,10 +356,15 @@ impl HoldenModel {
         markers: &[Vec3],
         valid: &[bool],
         smoothing: Option<SavitzkyGolay>,
-    ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
+    ) -> Result<SolvedTake, ModelError> {
         let rest: Vec<Vec3> = self.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
-        let solved = self.solve(markers, valid, &rest, smoothing)?;
-        let j = solved.joints;
+        self.solve(markers, valid, &rest, smoothing)
+    }
+
+    /// The skeleton of a solve (the model's, its bones scaled to the median solved
+    /// lengths), its motion at the model's rate and the marker configuration.
+    pub fn animation(&self, solved: SolvedTake) -> (Skeleton, Motion, Vec<Vec<Influence>>) {
+        let SolvedTake { joints: j, positions, local_rotations, .. } = solved;
         let parents = &self.card.joint_parents;
         let joints = parents
             .iter()
@@ -341,7 +374,7 @@ impl HoldenModel {
                 let offset = match parent {
                     None => Vec3::ZERO,
                     Some(p) => {
-                        let mut lengths: Vec<f32> = solved.positions.chunks(j).map(|f| f[i].distance(f[*p])).collect();
+                        let mut lengths: Vec<f32> = positions.chunks(j).map(|f| f[i].distance(f[*p])).collect();
                         lengths.sort_by(f32::total_cmp);
                         let median = lengths.get(lengths.len() / 2).copied().unwrap_or(mean.length());
                         mean.normalize_or_zero() * median
@@ -351,14 +384,27 @@ impl HoldenModel {
             })
             .collect();
         let skeleton = Skeleton { joints };
-        let mut motion = Motion::rest(&skeleton, f64::from(self.card.frame_rate), solved.positions.len() / j.max(1));
-        motion.rotations = solved.local_rotations;
-        let root = parents.iter().position(Option::is_none).unwrap_or(0);
-        for (f, frame) in solved.positions.chunks(j).enumerate() {
-            motion.translations[f * j + root] = frame[root];
-        }
+        // Built around the solve's rotations rather than over a rest pose's: an hour-long
+        // take's rotations are 80 MB.
+        let translations = positions
+            .chunks(j)
+            .flat_map(|frame| {
+                skeleton
+                    .joints
+                    .iter()
+                    .zip(frame)
+                    .map(|(joint, &p)| if joint.parent.is_none() { p } else { joint.offset })
+            })
+            .collect();
+        drop(positions);
+        let motion = Motion {
+            joint_count: j,
+            frame_rate: f64::from(self.card.frame_rate),
+            rotations: local_rotations,
+            translations,
+        };
         let configuration = self.configuration_for(&skeleton);
-        Ok((skeleton, motion, configuration))
+        (skeleton, motion, configuration)
     }
 
     /// The marker configuration the baseline assumes on its mean skeleton.

@@ -260,7 +260,7 @@ impl Model {
                 let smoothing = if options.smoothing { h.card.smoothing } else { None };
                 let solved = h.solve_markers(&markers, &valid, smoothing)?;
                 drop((markers, valid));
-                solved
+                h.animation(solved)
             }
         };
         let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };

@@ -182,7 +182,8 @@ impl Solver for HoldenSolver<'_> {
         match self.configuration {
             Configuration::True => {
                 let solved = self.model.solve_take(set, take, raw, valid, self.smoothing)?;
-                Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: None })
+                let rotations = solved.global_rotations(&self.model.card.joint_parents);
+                Ok(Solution { rotations, positions: solved.positions, markers: None })
             }
             Configuration::Mean => {
                 let rest: Vec<Vec3> = self.model.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
@@ -190,11 +191,12 @@ impl Solver for HoldenSolver<'_> {
                 let configuration = self.model.assumed_configuration();
                 let j = solved.joints;
                 let mut markers = Vec::with_capacity(raw.len());
-                for (r, p) in solved.global_rotations.chunks(j).zip(solved.positions.chunks(j)) {
+                let rotations = solved.global_rotations(&self.model.card.joint_parents);
+                for (r, p) in rotations.chunks(j).zip(solved.positions.chunks(j)) {
                     let world: Vec<(Quat, Vec3)> = r.iter().copied().zip(p.iter().copied()).collect();
                     markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
                 }
-                Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: Some(markers) })
+                Ok(Solution { rotations, positions: solved.positions, markers: Some(markers) })
             }
         }
     }

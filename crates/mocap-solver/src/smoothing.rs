@@ -84,31 +84,79 @@ impl SavitzkyGolay {
     pub fn apply(&self, values: &mut [f32], channels: usize) {
         assert!(channels > 0 && values.len().is_multiple_of(channels), "not a whole number of frames");
         let frames = values.len() / channels;
-        // The source rows already overwritten that later frames still read (the last
-        // `half_width` and the current one), rather than a copy of the whole take: an
-        // hour-long take's baseline output is a quarter of a gigabyte.
-        let slots = self.half_width + 1;
-        let mut ring = vec![0f32; slots * channels];
-        let mut row = vec![0f32; channels];
-        let interior = self.weights(2 * self.half_width + 1, self.half_width);
+        let mut stream = self.stream(channels, frames);
+        let mut done = 0;
         for f in 0..frames {
-            let slot = (f % slots) * channels;
-            ring[slot..slot + channels].copy_from_slice(&values[f * channels..(f + 1) * channels]);
-            let source = |g: usize, c: usize| {
-                if g <= f { ring[(g % slots) * channels + c] } else { values[g * channels + c] }
-            };
-            let (start, end) = (f.saturating_sub(self.half_width), (f + self.half_width + 1).min(frames));
+            // A smoothed row comes back only after the rows it reads are in the stream.
+            let row = values[f * channels..(f + 1) * channels].to_vec();
+            stream.push(&row, |smoothed| {
+                values[done * channels..(done + 1) * channels].copy_from_slice(smoothed);
+                done += 1;
+            });
+        }
+    }
+
+    /// A smoother of a take of `frames` rows of `channels` values fed one row at a time
+    /// ([`SmoothingStream::push`]): it holds `2 half_width + 1` rows, not the take.
+    pub fn stream(&self, channels: usize, frames: usize) -> SmoothingStream {
+        let slots = 2 * self.half_width + 1;
+        SmoothingStream {
+            filter: *self,
+            channels,
+            frames,
+            interior: self.weights(slots, self.half_width),
+            ring: vec![0.0; slots * channels],
+            row: vec![0.0; channels],
+            pushed: 0,
+            emitted: 0,
+        }
+    }
+}
+
+/// Smooths a take row by row ([`SavitzkyGolay::stream`]); the same values as
+/// [`SavitzkyGolay::apply`] on the whole take.
+pub struct SmoothingStream {
+    filter: SavitzkyGolay,
+    channels: usize,
+    frames: usize,
+    interior: Vec<f64>,
+    /// The last `2 half_width + 1` rows pushed, row `g` at slot `g % slots`.
+    ring: Vec<f32>,
+    row: Vec<f32>,
+    pushed: usize,
+    emitted: usize,
+}
+
+impl SmoothingStream {
+    /// Adds the take's next row and hands `emit` every row that can now be smoothed, in
+    /// order: row `f` once row `f + half_width` is in (at the take's end, all the rest).
+    ///
+    /// # Panics
+    /// If `row` is not `channels` long or the take's `frames` rows are already in.
+    pub fn push(&mut self, row: &[f32], mut emit: impl FnMut(&[f32])) {
+        let (c, h, slots) = (self.channels, self.filter.half_width, self.ring.len() / self.channels);
+        assert!(row.len() == c && self.pushed < self.frames, "a row too many or of the wrong width");
+        let slot = (self.pushed % slots) * c;
+        self.ring[slot..slot + c].copy_from_slice(row);
+        self.pushed += 1;
+        let ready = if self.pushed == self.frames { self.frames } else { self.pushed.saturating_sub(h) };
+        while self.emitted < ready {
+            let f = self.emitted;
+            let (start, end) = (f.saturating_sub(h), (f + h + 1).min(self.frames));
             let edge;
-            let weights = if end - start == interior.len() {
-                &interior
+            let weights = if end - start == self.interior.len() {
+                &self.interior
             } else {
-                edge = self.weights(end - start, f - start);
+                edge = self.filter.weights(end - start, f - start);
                 &edge
             };
-            for (c, out) in row.iter_mut().enumerate() {
-                *out = (start..end).zip(weights).map(|(g, w)| w * f64::from(source(g, c))).sum::<f64>() as f32;
+            for (k, out) in self.row.iter_mut().enumerate() {
+                *out =
+                    (start..end).zip(weights).map(|(g, w)| w * f64::from(self.ring[(g % slots) * c + k])).sum::<f64>()
+                        as f32;
             }
-            values[f * channels..(f + 1) * channels].copy_from_slice(&row);
+            emit(&self.row);
+            self.emitted += 1;
         }
     }
 }

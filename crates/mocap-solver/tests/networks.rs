@@ -39,7 +39,7 @@ fn holden_smoke_training_lowers_the_loss_and_solves() {
     let take = &set.takes[0];
     let solved = model.solve_take(&set, take, &take.raw, &take.valid, None).unwrap();
     assert_eq!(solved.positions.len(), take.frames() * set.joint_count());
-    assert!(solved.global_rotations.iter().all(|q| (q.length() - 1.0).abs() < 1e-4));
+    assert!(solved.global_rotations(&set.meta.joint_parents).iter().all(|q| (q.length() - 1.0).abs() < 1e-4));
     assert_eq!(solved.registration.len(), take.frames().div_ceil(64));
 
     // Saved and reloaded, the model solves the same.
