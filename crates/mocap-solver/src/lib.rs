@@ -14,7 +14,7 @@ seconds. The networks run on burn 0.22's pure-Rust CPU backend (`Device::flex()`
 Normalisation: [`outliers`] (one window), [`registration`] (one window), [`normalise`] (a
 whole take, window by window). MoCap-Solver: [`skeletal`] (skeleton-aware operators),
 [`kinematics`] (FK and LBS on tensors), [`encoders`] (the networks), [`solver`] (training,
-model folders, solving), [`refine`] (the per-frame marker fit after it). The baseline
+model folders, solving), [`refine`] (the per-frame marker fit after it) with its [`pose_prior`]. The baseline
 follows burn's example layout: [`model`] (the residual MLP it shares with F_MR), [`data`]
 (examples cut from shards), [`training`] (the loop) and [`inference`] (running and saving
 networks); [`baseline`] puts it together and [`smoothing`] is its optional Savitzky-Golay
@@ -35,6 +35,7 @@ pub mod model;
 mod normal_equations;
 pub mod normalise;
 pub mod outliers;
+pub mod pose_prior;
 pub mod refine;
 pub mod registration;
 pub mod skeletal;

@@ -27,7 +27,8 @@ per joint), where every block is a plain skew matrix ([`crate::normal_equations`
 */
 
 use crate::normal_equations::{BlockPattern, BlockSystem, Coupling};
-use glam::{DVec3, Mat3, Quat, Vec3};
+use crate::pose_prior::PosePrior;
+use glam::{DMat3, DVec3, Mat3, Quat, Vec3};
 use mocap_synth::markerset::Influence;
 use nalgebra::{DMatrix, DVector};
 
@@ -63,6 +64,12 @@ pub struct Refinement {
     /// 12.1 against 13.1; twenty rounds: 10.6 and 12.0).
     #[serde(default = "Refinement::default_calibration_frames")]
     pub calibration_frames: usize,
+    /// Weight of the model's [`crate::pose_prior::PosePrior`] (squared metres of marker
+    /// error per unit of squared Mahalanobis distance; no effect on a model without one).
+    /// Chosen on the validation split: 1e-5 against 5e-6 and 2e-5 (JPE 11.31, 11.36, 11.39
+    /// mm, none 11.86); 1e-4 and more drag poses towards the mean.
+    #[serde(default = "Refinement::default_pose_prior")]
+    pub pose_prior: f32,
 }
 
 impl Refinement {
@@ -76,6 +83,7 @@ impl Refinement {
         calibration_cutoff: 0.0,
         polish_iterations: 0,
         calibration_frames: 0,
+        pose_prior: 0.0,
     };
 
     fn default_calibration_cutoff() -> f32 {
@@ -88,6 +96,10 @@ impl Refinement {
 
     fn default_calibration_frames() -> usize {
         Refinement::default().calibration_frames
+    }
+
+    fn default_pose_prior() -> f32 {
+        Refinement::default().pose_prior
     }
 }
 
@@ -102,6 +114,7 @@ impl Default for Refinement {
             calibration_cutoff: 0.05,
             polish_iterations: 2,
             calibration_frames: 1000,
+            pose_prior: 1e-5,
         }
     }
 }
@@ -114,6 +127,8 @@ pub struct Body<'a> {
     pub offsets: &'a [Vec3],
     /// Each marker's skinning.
     pub configuration: &'a [Vec<Influence>],
+    /// How the joints turn in the training motions, if the model has it.
+    pub pose_prior: Option<&'a PosePrior>,
 }
 
 impl Body<'_> {
@@ -164,20 +179,26 @@ pub fn refine_take(
     let movers: Vec<MarkerJoints> = body.configuration.iter().map(|c| MarkerJoints::new(c, &chains)).collect();
     let pattern = body.fit_pattern(&movers);
     let plans: Vec<MarkerPlan> = movers.into_iter().map(|m| MarkerPlan::new(m, &pattern, j)).collect();
+    let pose_prior = match body.pose_prior {
+        Some(prior) if settings.pose_prior > 0.0 && prior.joints.len() == j => prior.terms(),
+        _ => Vec::new(),
+    };
+    let fit = FramePlan { plans: &plans, pattern: &pattern, pose_prior: &pose_prior };
     local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
         let cells = f * m..(f + 1) * m;
-        refine_frame(body, &plans, &pattern, local, root, &markers[cells.clone()], &valid[cells], settings);
+        refine_frame(body, &fit, local, root, &markers[cells.clone()], &valid[cells], settings);
     });
 }
 
 /// Calibrates the take's body (`offsets` from each joint's parent and the marker
 /// `configuration`, starting from the network's) on a sample of its frames, then fits
 /// every frame to the calibrated body (`local` and `root` hold the network's poses and
-/// receive the fitted ones; other arguments as [`refine_take`]'s). Returns the calibrated
-/// body.
+/// receive the fitted ones; `pose_prior` the model's, if any; other arguments as
+/// [`refine_take`]'s). Returns the calibrated body.
 #[allow(clippy::too_many_arguments)]
 pub fn fit_take(
     parents: &[Option<usize>],
+    pose_prior: Option<&PosePrior>,
     mut offsets: Vec<Vec3>,
     mut configuration: Vec<Vec<Influence>>,
     local: &mut [Quat],
@@ -201,13 +222,13 @@ pub fn fit_take(
         let sample_markers: Vec<Vec3> = sample.iter().flat_map(|&f| markers[cells(f)].iter().copied()).collect();
         let sample_valid: Vec<bool> = sample.iter().flat_map(|&f| valid[cells(f)].iter().copied()).collect();
         for _ in 0..settings.calibration_rounds {
-            let body = Body { parents, offsets: &offsets, configuration: &configuration };
+            let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
             refine_take(&body, &mut sample_local, &mut sample_root, &sample_markers, &sample_valid, settings);
             (offsets, configuration) =
                 calibrate_body(&body, &sample_local, &sample_root, &sample_markers, &sample_valid, settings);
         }
     }
-    let body = Body { parents, offsets: &offsets, configuration: &configuration };
+    let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
     refine_take(&body, local, root, markers, valid, settings);
     if settings.polish_iterations > 0 {
         let polish = Refinement { iterations: settings.polish_iterations, ..*settings };
@@ -402,12 +423,19 @@ impl MarkerPlan {
     }
 }
 
+/// What every frame's fit of a take shares.
+struct FramePlan<'a> {
+    /// Per marker, its unknowns.
+    plans: &'a [MarkerPlan],
+    pattern: &'a BlockPattern,
+    /// Per joint, the pose prior's inverse mean and precision (empty: no prior).
+    pose_prior: &'a [Option<(Quat, DMat3)>],
+}
+
 /// One frame's fit; see the module documentation.
-#[allow(clippy::too_many_arguments)]
 fn refine_frame(
     body: &Body,
-    plans: &[MarkerPlan],
-    pattern: &BlockPattern,
+    fit: &FramePlan,
     local: &mut [Quat],
     root: &mut Vec3,
     observed: &[Vec3],
@@ -438,13 +466,13 @@ fn refine_frame(
 
         // Unknowns: each joint's rotation as a world-frame axis `G_a w_a` (then turned back
         // into its own frame), and the root translation `j`.
-        let mut system = BlockSystem::new(pattern);
+        let mut system = BlockSystem::new(fit.pattern);
         for &(i, r, length) in &residuals {
             if length > cutoff {
                 continue;
             }
             let weight = f64::from(if length <= huber { 1.0 } else { huber / length });
-            let plan = &plans[i];
+            let plan = &fit.plans[i];
             axes.clear();
             axes.resize(plan.movers.joints.len(), DVec3::ZERO);
             for (influence, chain) in body.configuration[i].iter().zip(&plan.movers.chains) {
@@ -463,6 +491,19 @@ fn refine_frame(
             let away = world[a].0 * (start.inverse() * *now).to_scaled_axis();
             system.add_diagonal(a, [prior; 3]);
             system.add_rhs(a, (away.as_dvec3() * prior).to_array());
+        }
+        // The pose prior, `weight vᵀ P v / 2` with `v = log(mean⁻¹ local)`: a turn `w` of the
+        // joint in its own frame moves `v` by about `w`, so in world axes `u = G w` the block is
+        // `weight G P Gᵀ` and the gradient `weight G P v`.
+        let weight = f64::from(settings.pose_prior);
+        for (a, term) in fit.pose_prior.iter().enumerate() {
+            let Some((inverse_mean, precision)) = term else { continue };
+            let v = crate::pose_prior::log((*inverse_mean * local[a]).as_dquat());
+            let g = DMat3::from_quat(world[a].0.as_dquat());
+            let block = g * *precision * g.transpose() * weight;
+            let rows: [[f64; 3]; 3] = std::array::from_fn(|r| block.row(r).to_array());
+            system.add_coupled(fit.pattern.coupling(a, a).expect("a joint's own block"), &rows);
+            system.add_rhs(a, (g * (*precision * v) * weight).to_array());
         }
         // A little damping keeps a root with no usable marker (or a joint at a singular
         // pose) from an unbounded step.
@@ -522,7 +563,7 @@ mod tests {
     #[test]
     fn a_perturbed_pose_is_pulled_back_onto_its_markers() {
         let (parents, offsets, configuration) = chain();
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
         let truth = [Quat::from_rotation_x(0.3), Quat::from_rotation_y(0.5), Quat::from_rotation_z(-0.4)];
         let truth_root = Vec3::new(0.1, 0.2, 0.9);
         let world = body.world(&truth, truth_root);
@@ -572,14 +613,15 @@ mod tests {
     #[test]
     fn calibration_recovers_bones_and_markers_from_true_poses() {
         let (parents, offsets, configuration) = chain();
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
         // 600 varied poses of the true body, and its markers.
         let frames = 600;
         let (local, markers) = varied_take(&body, frames);
         let root = vec![Vec3::Z; frames];
         let valid = vec![true; markers.len()];
         let (wrong_offsets, wrong_configuration) = wrong_body(&offsets, &configuration);
-        let wrong = Body { parents: &parents, offsets: &wrong_offsets, configuration: &wrong_configuration };
+        let wrong =
+            Body { parents: &parents, offsets: &wrong_offsets, configuration: &wrong_configuration, pose_prior: None };
         // The wrong body puts the chain's last markers up to 8 cm off, beyond the default
         // cutoff (which assumes the poses were just fitted to the markers).
         let settings = Refinement { calibration_cutoff: 0.1, ..Refinement::default() };
@@ -599,7 +641,7 @@ mod tests {
     #[test]
     fn a_take_fit_calibrates_its_body_and_fits_every_frame() {
         let (parents, offsets, configuration) = chain();
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
         // Longer than the calibration sample, so the rounds see only every other frame.
         let frames = Refinement::default().calibration_frames + 500;
         let (truth, markers) = varied_take(&body, frames);
@@ -612,6 +654,7 @@ mod tests {
             let mut root = vec![Vec3::Z + Vec3::new(0.01, 0.0, -0.01); frames];
             let (o, c) = fit_take(
                 &parents,
+                None,
                 wrong_offsets.clone(),
                 wrong_configuration.clone(),
                 &mut local,
@@ -620,7 +663,7 @@ mod tests {
                 &valid,
                 settings,
             );
-            let fitted = Body { parents: &parents, offsets: &o, configuration: &c };
+            let fitted = Body { parents: &parents, offsets: &o, configuration: &c, pose_prior: None };
             let mut sum = 0.0;
             for f in 0..frames {
                 let world = fitted.world(&local[f * 3..(f + 1) * 3], root[f]);
@@ -641,12 +684,55 @@ mod tests {
     #[test]
     fn no_markers_leave_the_pose_alone() {
         let (parents, offsets, configuration) = chain();
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration };
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
         let start = vec![Quat::from_rotation_x(0.2); 3];
         let mut local = start.clone();
         let mut root = [Vec3::ONE];
         refine_take(&body, &mut local, &mut root, &[Vec3::ZERO; 9], &[false; 9], &Refinement::default());
         assert_eq!(local, start);
         assert_eq!(root[0], Vec3::ONE);
+    }
+
+    #[test]
+    fn the_pose_prior_settles_what_no_marker_sees() {
+        // The last joint's markers are gone: it keeps the network's turn, unless the pose
+        // prior (a tight one about x by 0.3 rad) says otherwise; the joint before it stays on
+        // its markers either way.
+        let (parents, offsets, configuration) = chain();
+        let truth = vec![Quat::IDENTITY, Quat::from_rotation_x(0.1), Quat::from_rotation_x(0.3)];
+        let world = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None }
+            .world(&truth, Vec3::ZERO);
+        let observed: Vec<Vec3> = configuration.iter().map(|c| crate::capture::skin(c, &world)).collect();
+        let valid: Vec<bool> = (0..9).map(|i| i < 6).collect();
+        let tight = 0.02f32;
+        let joint = |angle: f32| crate::pose_prior::JointPrior {
+            mean: Quat::from_rotation_x(angle).to_array(),
+            precision: [
+                1.0 / (tight * tight),
+                0.0,
+                0.0,
+                0.0,
+                1.0 / (tight * tight),
+                0.0,
+                0.0,
+                0.0,
+                1.0 / (tight * tight),
+            ],
+        };
+        let prior = PosePrior { joints: vec![None, Some(joint(0.1)), Some(joint(0.3))] };
+        let fit = |pose_prior: Option<&PosePrior>| {
+            let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior };
+            let mut local = vec![Quat::IDENTITY; 3];
+            let mut root = [Vec3::ZERO];
+            let settings = Refinement { prior: 1e-8, ..Refinement::default() };
+            refine_take(&body, &mut local, &mut root, &observed, &valid, &settings);
+            local
+        };
+        let (without, with) = (fit(None), fit(Some(&prior)));
+        assert!(without[2].angle_between(Quat::IDENTITY) < 1e-3, "{:?}", without[2]);
+        assert!(with[2].angle_between(truth[2]) < 0.01, "{:?}", with[2]);
+        for local in [&without, &with] {
+            assert!(local[1].angle_between(truth[1]) < 2e-3, "{:?}", local[1]);
+        }
     }
 }

@@ -46,6 +46,7 @@ use crate::normalise::{
     CleanedSpan, Normalisation, RegistrationInputs, WindowSpan, normaliser, register_take, window_spans,
 };
 use crate::outliers::{CleanedWindow, clean_window};
+use crate::pose_prior::PosePrior;
 use crate::refine::{Body, Refinement, fit_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
@@ -114,6 +115,10 @@ pub struct SolverCard {
     /// before it get the default).
     #[serde(default)]
     pub refinement: Refinement,
+    /// How the joints turn in the training takes, the fit's weak prior (models written
+    /// before it have none).
+    #[serde(default)]
+    pub pose_prior: Option<PosePrior>,
     /// Standardisations.
     pub standardisers: Standardisers,
     /// What training measured.
@@ -1050,6 +1055,7 @@ pub fn train_mocap_solver(
         direct: recipe.direct,
         aggregate: recipe.aggregate,
         refinement: Refinement::default(),
+        pose_prior: Some(PosePrior::from_takes(&set.meta.joint_parents, &set.split(Split::Train))),
         standardisers,
         training: serde_json::json!({
             "takes": report.takes,
@@ -1405,8 +1411,12 @@ impl MocapSolverModel {
     pub fn solve_frames(&self, markers: &[Vec3], valid: &[bool]) -> Result<SolvedFrames, ModelError> {
         let mut solved = self.solve_poses(markers, valid)?;
         let (j, frames) = (solved.joints, solved.root.len());
-        let body =
-            Body { parents: &self.card.joint_parents, offsets: &solved.offsets, configuration: &solved.configuration };
+        let body = Body {
+            parents: &self.card.joint_parents,
+            offsets: &solved.offsets,
+            configuration: &solved.configuration,
+            pose_prior: None,
+        };
         let mut global_rotations = Vec::with_capacity(frames * j);
         let mut positions = Vec::with_capacity(frames * j);
         let mut markers_out = Vec::with_capacity(frames * solved.configuration.len());
@@ -1609,6 +1619,7 @@ impl MocapSolverModel {
         let (markers, valid) = (&markers[..frames * m], &valid[..frames * m]);
         let (offsets, configuration) = fit_take(
             &card.joint_parents,
+            card.pose_prior.as_ref(),
             offsets,
             configuration,
             &mut local_rotations,
