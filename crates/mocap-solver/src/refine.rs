@@ -54,7 +54,9 @@ pub struct Refinement {
     #[serde(default = "Refinement::default_calibration_cutoff")]
     pub calibration_cutoff: f32,
     /// Gauss-Newton iterations of a second fit of the whole take to the calibrated body,
-    /// pulled towards the first fit's poses rather than the network's (0: none).
+    /// pulled towards the first fit's poses rather than the network's (0: none). One: with
+    /// the pose prior, a second bought 0.07 mm and 0.04 degrees on the validation split for
+    /// 4.6% of a solve's instructions, which the speed target could not spare.
     #[serde(default = "Refinement::default_polish_iterations")]
     pub polish_iterations: usize,
     /// At most this many frames, evenly spread, are the take's sample that [`fit_take`]
@@ -112,7 +114,7 @@ impl Default for Refinement {
             cutoff: 0.1,
             calibration_rounds: 12,
             calibration_cutoff: 0.05,
-            polish_iterations: 2,
+            polish_iterations: 1,
             calibration_frames: 1000,
             pose_prior: 1e-5,
         }
