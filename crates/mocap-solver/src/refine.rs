@@ -3,7 +3,8 @@ Per-frame marker fit and per-take calibration, beyond the paper: each frame's de
 Gauss-Newton steps towards the markers actually captured, with the take's decoded skeleton
 and marker configuration held fixed. The network's pose is both the starting point and a
 prior (a pull back towards it), so joints no marker constrains stay where the network put
-them. Mislabelled, shifted and ghost markers are kept out by robust weights: a marker far
+them, unless the model's [`crate::pose_prior`] (how joints turn in the training motions) says
+otherwise. Mislabelled, shifted and ghost markers are kept out by robust weights: a marker far
 from its predicted place, measured against the frame's median residual, is ignored for that
 iteration, and one moderately far counts less (Huber).
 
