@@ -8,9 +8,9 @@ It is far too weak to move anything the markers see; it decides what they do not
 fit otherwise left to the networks' poses alone: how a forearm's turn splits between elbow and
 wrist when the forearm carries no marker (the right one in `cmu41`), and, during the take's
 calibration, which way each segment's frame drifts against its markers (a turn no marker can
-see; see `bench/runs/2026-12-21-joe.md`). On the validation split (protocol ours) it took JPE
-from 11.86 to 11.27 mm and JOE from 8.80 to 8.00 degrees at the shipped weight
-([`crate::refine::Refinement::pose_prior`]).
+see; see `bench/runs/2026-12-21-joe.md`). On the validation split (protocol ours, two polish
+iterations) it took JPE from 11.86 to 11.27 mm and JOE from 8.80 to 8.00 degrees at the shipped
+weight ([`crate::refine::Refinement::pose_prior`]); 11.34 and 8.04 with the shipped one.
 */
 
 use glam::{DMat3, DQuat, DVec4, Quat};

@@ -70,7 +70,8 @@ pub struct Refinement {
     /// Weight of the model's [`crate::pose_prior::PosePrior`] (squared metres of marker
     /// error per unit of squared Mahalanobis distance; no effect on a model without one).
     /// Chosen on the validation split: 1e-5 against 5e-6 and 2e-5 (JPE 11.31, 11.36, 11.39
-    /// mm, none 11.86); 1e-4 and more drag poses towards the mean.
+    /// mm, none 11.86; a 1-degree floor, two polish iterations); 1e-4 and more drag poses
+    /// towards the mean.
     #[serde(default = "Refinement::default_pose_prior")]
     pub pose_prior: f32,
 }
