@@ -20,15 +20,15 @@ use crate::inference::{
     Aligned, HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise,
     score_reliability,
 };
-use crate::normalise::{Normalisation, RegistrationInputs, RegistrationStrategy, normaliser, window_spans};
-use crate::outliers::{CleanedWindow, clean_window};
+use crate::normalise::{
+    Normalisation, RegistrationInputs, RegistrationStrategy, clean_windows, normaliser, window_spans,
+};
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::smoothing::SavitzkyGolay;
 use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, MarkerSet};
 use mocap_synth::shard::{Split, TakeRecord};
-use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::ops::Range;
 use std::path::Path;
@@ -279,14 +279,7 @@ impl HoldenModel {
         let mut features: Vec<f32> = Vec::new();
         let piece = PREDICT_FRAMES * 7 * m;
         for chunk in window_spans(frames, self.card.normalisation.window).chunks(CHUNK_WINDOWS) {
-            let cleaned: Vec<CleanedWindow> = chunk
-                .par_iter()
-                .map(|span| {
-                    let cells = span.frames.start * m..span.frames.end * m;
-                    clean_window(&markers[cells.clone()], &valid[cells], m, &config)
-                })
-                .collect();
-            for (span, cleaned) in chunk.iter().zip(cleaned) {
+            for (span, cleaned) in chunk.iter().zip(clean_windows(chunk, markers, valid, m, &config)) {
                 let local = normaliser.normalise(&cleaned.markers, &cleaned.valid, m);
                 for f in span.owned.clone() {
                     let cells = (f - span.frames.start) * m..(f - span.frames.start + 1) * m;

@@ -142,6 +142,25 @@ pub fn clean_take(markers: &[Vec3], valid: &[bool], marker_count: usize, setting
         .collect()
 }
 
+/// Outlier handling of `spans` of a take, in parallel (`markers` and `valid` the whole take's,
+/// frame-major).
+pub fn clean_windows(
+    spans: &[WindowSpan],
+    markers: &[Vec3],
+    valid: &[bool],
+    marker_count: usize,
+    config: &OutlierConfig,
+) -> Vec<CleanedWindow> {
+    use rayon::prelude::*;
+    spans
+        .par_iter()
+        .map(|span| {
+            let cells = span.frames.start * marker_count..span.frames.end * marker_count;
+            clean_window(&markers[cells.clone()], &valid[cells], marker_count, config)
+        })
+        .collect()
+}
+
 /// A window in the local frame a network sees.
 #[derive(Clone, Debug)]
 pub struct LocalSpan {

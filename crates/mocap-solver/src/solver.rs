@@ -43,9 +43,9 @@ use crate::inference::{Aligned, ModelError, Network, ReliabilityNet};
 use crate::kinematics::{SkinLayout, forward_kinematics, rest_positions};
 use crate::model::{Standardiser, values};
 use crate::normalise::{
-    CleanedSpan, Normalisation, RegistrationInputs, WindowSpan, normaliser, register_take, window_spans,
+    CleanedSpan, Normalisation, RegistrationInputs, WindowSpan, clean_windows, normaliser, register_take, window_spans,
 };
-use crate::outliers::{CleanedWindow, clean_window};
+use crate::outliers::CleanedWindow;
 use crate::pose_prior::PosePrior;
 use crate::refine::{Body, Refinement, fit_take};
 use crate::registration::{ReferenceLayout, ReliabilityModel, RigidTransform};
@@ -362,14 +362,7 @@ fn clean_whole_take(
     };
     let config = normalisation.outlier_config();
     for chunk in window_spans(cells / m, normalisation.window).chunks(CHUNK_WINDOWS) {
-        let cleaned: Vec<CleanedWindow> = chunk
-            .par_iter()
-            .map(|span| {
-                let range = span.frames.start * m..span.frames.end * m;
-                clean_window(&markers[range.clone()], &valid[range], m, &config)
-            })
-            .collect();
-        for (span, c) in chunk.iter().zip(cleaned) {
+        for (span, c) in chunk.iter().zip(clean_windows(chunk, markers, valid, m, &config)) {
             let offset = (span.owned.start - span.frames.start) * m;
             let to = span.owned.start * m..span.owned.end * m;
             whole.changed.extend(

@@ -32,6 +32,15 @@ fn recipe() -> SolverTraining {
     }
 }
 
+/// [`recipe`] with two steps per stage: enough to make a model, not to train one.
+fn two_step_recipe() -> SolverTraining {
+    let mut r = recipe();
+    for run in [&mut r.skeleton, &mut r.config, &mut r.motion, &mut r.solver] {
+        *run = tiny(2);
+    }
+    r
+}
+
 /// The mean of the last third of the logged losses is below that of the first third: a
 /// few dozen steps of small batches are noisy (and training threads add sums in any order),
 /// so single log points may go either way.
@@ -100,10 +109,7 @@ fn smoke_training_lowers_every_loss_resumes_and_solves() {
 fn shorter_than_a_window_is_padded_and_cut_back() {
     let mut set = takes();
     set.takes.iter_mut().for_each(|t| t.split = Split::Train);
-    let mut r = recipe();
-    for run in [&mut r.skeleton, &mut r.config, &mut r.motion, &mut r.solver] {
-        *run = tiny(2);
-    }
+    let r = two_step_recipe();
     let (model, _) = train_mocap_solver(&set, &r, None, &mut |_, _| {}).unwrap();
     let take = &set.takes[1];
     let m = set.marker_count();
@@ -115,10 +121,7 @@ fn shorter_than_a_window_is_padded_and_cut_back() {
 fn takes_shorter_than_a_window_are_left_out_of_training() {
     let mut set = takes();
     set.takes.iter_mut().for_each(|t| t.split = Split::Train);
-    let mut r = recipe();
-    for run in [&mut r.skeleton, &mut r.config, &mut r.motion, &mut r.solver] {
-        *run = tiny(2);
-    }
+    let mut r = two_step_recipe();
     let window = r.normalisation.window;
     // One take cut to less than a window: it would make a short window.
     let (j, m) = (set.joint_count(), set.marker_count());
