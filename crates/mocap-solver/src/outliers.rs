@@ -386,38 +386,49 @@ impl<'a> Window<'a> {
             .iter()
             .map(|&j| (-(at(g, j).distance_squared(at(g, i))) / (2.0 * NEIGHBOURHOOD * NEIGHBOURHOOD)).exp().max(1e-6))
             .collect();
-        let misses = |fit: &RigidFit| -> Vec<f32> {
-            source.iter().zip(&dest).map(|(&s, &d)| fit.transform.apply(s).distance(d)).collect()
-        };
         // Neighbours beyond about 0.75 m move the fit by less than a micrometre but cost as
         // much as near ones, and would use up the trims below: the fits leave them out
-        // (when enough near ones remain), though they may still follow.
-        let mut weights = near.clone();
-        if near.iter().filter(|&&w| w >= NEGLIGIBLE_NEARNESS).count() >= 3 {
-            weights.iter_mut().filter(|w| **w < NEGLIGIBLE_NEARNESS).for_each(|w| *w = 0.0);
-        }
+        // (when enough near ones remain), though they may still follow. The fits see only
+        // the neighbours they weigh: the same sums in the same order (a zero weight adds
+        // nothing), for a fraction of the work.
+        let fitted: Vec<usize> = if near.iter().filter(|&&w| w >= NEGLIGIBLE_NEARNESS).count() >= 3 {
+            (0..both.len()).filter(|&k| near[k] >= NEGLIGIBLE_NEARNESS).collect()
+        } else {
+            (0..both.len()).collect()
+        };
+        let fit_source: Vec<Vec3> = fitted.iter().map(|&k| source[k]).collect();
+        let fit_dest: Vec<Vec3> = fitted.iter().map(|&k| dest[k]).collect();
+        let fit_near: Vec<f32> = fitted.iter().map(|&k| near[k]).collect();
+        let mut weights = fit_near.clone();
+        let mut miss = vec![0.0f32; fitted.len()];
+        let misses = |fit: &RigidFit, miss: &mut [f32]| {
+            for ((m, &s), &d) in miss.iter_mut().zip(&fit_source).zip(&fit_dest) {
+                *m = fit.transform.apply(s).distance(d);
+            }
+        };
         // A shifted neighbour close to the marker can drag the first fit far enough that
         // reweighting alone does not recover: first drop, one at a time, the neighbours that
         // miss by most (in weighted terms), then reweight.
-        let mut fit = fit_rigid(&source, &dest, &weights);
+        let mut fit = fit_rigid(&fit_source, &fit_dest, &weights);
         for _ in 0..TRIMS {
-            let miss = misses(&fit);
-            let worst = (0..both.len())
+            misses(&fit, &mut miss);
+            let worst = (0..fitted.len())
                 .filter(|&k| weights[k] > 0.0 && miss[k] > FOLLOW_GATE)
-                .max_by(|&a, &b| (near[a] * miss[a]).total_cmp(&(near[b] * miss[b])));
+                .max_by(|&a, &b| (fit_near[a] * miss[a]).total_cmp(&(fit_near[b] * miss[b])));
             let Some(worst) = worst else { break };
             weights[worst] = 0.0;
-            fit = fit_rigid(&source, &dest, &weights);
+            fit = fit_rigid(&fit_source, &fit_dest, &weights);
         }
+        let mut reweighted = vec![0.0f32; fitted.len()];
         for _ in 0..2 {
-            let miss = misses(&fit);
-            let reweighted: Vec<f32> =
-                (0..both.len()).map(|k| weights[k] * cauchy(f64::from(miss[k])) as f32).collect();
-            fit = fit_rigid(&source, &dest, &reweighted);
+            misses(&fit, &mut miss);
+            for ((r, &w), &m) in reweighted.iter_mut().zip(&weights).zip(&miss) {
+                *r = w * cauchy(f64::from(m)) as f32;
+            }
+            fit = fit_rigid(&fit_source, &fit_dest, &reweighted);
         }
-        let miss = misses(&fit);
         let followers = (0..both.len())
-            .filter(|&k| miss[k] < FOLLOW_GATE)
+            .filter(|&k| fit.transform.apply(source[k]).distance(dest[k]) < FOLLOW_GATE)
             .map(|k| (both[k], source[k].distance(at(g, i))))
             .collect();
         Some((fit.transform.apply(at(g, i)), followers))

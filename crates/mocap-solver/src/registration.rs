@@ -223,6 +223,21 @@ fn to_vec3(v: [f64; 3]) -> Vec3 {
 /// The shape of a point set from its weighted covariance (`total` the weight sum), with
 /// `None` standing for "spans a plane or more".
 fn shape(cov: [[f64; 3]; 3], total: f64) -> Degeneracy {
+    // Most point sets are plainly spread, which two invariants show without the eigenvalues
+    // (a trigonometric solve, a tenth of the outlier replacement's rigid fits): with
+    // eigenvalues λ1 ≥ λ2 ≥ λ3 ≥ 0, the trace is at most 3 λ1 and the sum of the principal 2x2
+    // minors at most 3 λ1 λ2, so λ1 ≥ trace / 3 and λ2 / λ1 ≥ minors / (3 trace²). Both
+    // tests keep a factor of 4 to spare, so rounding cannot make them disagree with the
+    // eigenvalues.
+    let trace = cov[0][0] + cov[1][1] + cov[2][2];
+    let minors = cov[0][0] * cov[1][1] - cov[0][1] * cov[1][0] + cov[0][0] * cov[2][2] - cov[0][2] * cov[2][0]
+        + cov[1][1] * cov[2][2]
+        - cov[1][2] * cov[2][1];
+    if trace / (3.0 * total) > 4.0 * COINCIDENT_SPREAD * COINCIDENT_SPREAD
+        && minors > 4.0 * 3.0 * COLLINEAR_RATIO * COLLINEAR_RATIO * trace * trace
+    {
+        return Degeneracy::None;
+    }
     let [largest, middle, _] = symmetric_eigenvalues3(cov);
     let extent = (largest.max(0.0) / total).sqrt();
     let lateral = (middle.max(0.0) / total).sqrt();
