@@ -47,7 +47,7 @@ weight of each residual (iteratively reweighted least squares).
   of the neighbours it misses by more than 3 cm and then reweighted. The two nearest such
   frames are tried and the start that best agrees with the reference frame's distances
   wins (three cost a seventh more of a whole solve and did worse on the walking body: mean
-  7.8 mm against 6.2).
+  7.8 mm against 6.2; one saves an eighth of a solve's processor time but gives 8.7 mm).
 - **Partners.** Only the neighbours that follow the carrying fit to within 3 cm. A partner
   with an undetected shift misses the fit by its whole shift, whereas its *distance* to the
   marker may change by anything from 0 to the shift; without this gate such partners bend

@@ -11,6 +11,11 @@ calibration, which way each segment's frame drifts against its markers (a turn n
 see; see `bench/runs/2026-12-21-joe.md`). On the validation split (protocol ours, two polish
 iterations) it took JPE from 11.86 to 11.27 mm and JOE from 8.80 to 8.00 degrees at the shipped
 weight ([`crate::refine::Refinement::pose_prior`]); 11.34 and 8.04 with the shipped one.
+
+One Gaussian per joint, not per limb: the joint distribution of each limb's rotations (hip to
+toe, collar to hand, spine, neck and head; the precision coupling every pair of a limb's joints)
+split the turns a little better, test JOE 7.27 to 7.19 degrees, for 3.7% more instructions per
+solve, and was not kept (`bench/runs/2026-12-21-speed.md`).
 */
 
 use glam::{DMat3, DQuat, DVec4, Quat};

@@ -260,6 +260,10 @@ const CALIBRATION_RUN: usize = 250;
 /// `sum_k w_k (G_k o_k + p_k)`. So one linear least-squares problem over the frames where
 /// each marker was seen within `settings.calibration_cutoff` of its fitted place, pulled towards the
 /// current estimate, gives both.
+///
+/// Every offset is calibrated as a free vector. The synthetic bodies keep a one-child bone
+/// along the rig's direction exactly, but holding the calibration to that direction made
+/// validation JPE worse (11.48 to 11.98 mm) for no JOE (8.72 to 8.70 degrees).
 pub fn calibrate_body(
     body: &Body,
     local: &[Quat],
