@@ -6,7 +6,9 @@ section 4.1.1: many bodies, three marker configurations each, Holden's corruptio
 # Pipeline
 1. **Motions** ([`Synthesizer::prepare`]): a source motion is retargeted onto the rig
    through its joint map ([`crate::retarget::retarget`]; skipped for motions already on the
-   rig), resampled to [`SynthConfig::frame_rate`] and cut to [`SynthConfig::max_frames`].
+   rig), resampled to [`SynthConfig::frame_rate`] and cut to [`SynthConfig::max_frames`]. A
+   motion whose head turns further against the chest than a neck can
+   ([`HEAD_TURN_LIMIT_DEG`]) is refused: its source has the head markers back to front.
 2. **Plan** ([`Synthesizer::plan`]): subjects and motions are assigned to splits, each
    subject gets a body, and every subject's suits are dealt motions (below).
 3. **Takes** ([`Synthesizer::take`]), in parallel: the motion (mirrored left-right for a
@@ -86,8 +88,9 @@ use mocap_synth::rig::Rig;
 
 let rig = Rig::body24();
 let mut motion = Motion::rest(&rig.skeleton(), 120.0, 240);
+let joints = motion.joint_count;
 for (i, q) in motion.rotations.iter_mut().enumerate() {
-    *q = Quat::from_rotation_x(0.002 * i as f32); // any motion of the rig's skeleton
+    *q = Quat::from_rotation_x(0.002 * (i / joints) as f32); // every joint bends, up to 27°
 }
 let config = SynthConfig { subjects: 4, seed: 7, ..SynthConfig::default() };
 let synth = Synthesizer::new(rig.clone(), MarkerSet::cmu41(), config).unwrap();
@@ -108,7 +111,7 @@ use crate::markerset::{MAX_INFLUENCES, MarkerSet, MarkerSetError};
 use crate::retarget::{RetargetError, mirror, retarget};
 use crate::rig::{BodyPart, JointMap, Rig};
 use crate::shard::{NO_JOINT, ShardMeta, Split, TakeRecord};
-use mocap_core::{Joint, Motion, Skeleton, Vec3};
+use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -370,6 +373,37 @@ impl Body {
         let motion = Motion { translations, ..motion.clone() };
         (out, motion)
     }
+}
+
+/// How far a head may turn against the chest, degrees: a neck turns about 80° each way, and
+/// bends less; past this the source is wrong, not the performer.
+pub const HEAD_TURN_LIMIT_DEG: f32 = 120.0;
+
+/// The largest turn of a head joint against the torso joint it hangs from (the product of the
+/// local rotations of the rig's head joints down to it) and the number of frames past
+/// [`HEAD_TURN_LIMIT_DEG`], when any is. Two CMU salsa takes of the Daz release have their
+/// head facing backwards for most frames: kept, they teach the solver a pose no one makes.
+fn head_turned_away(rig: &Rig, motion: &Motion) -> Option<(f32, usize)> {
+    let joints = rig.joints();
+    let n = motion.joint_count;
+    if n != joints.len() {
+        return None;
+    }
+    let is_head = |k: usize| joints[k].part == BodyPart::Head;
+    let (mut worst, mut frames) = (0.0f32, 0usize);
+    let mut turn = vec![Quat::IDENTITY; n];
+    for frame in motion.rotations.chunks_exact(n) {
+        let mut over = false;
+        for k in (0..n).filter(|&k| is_head(k)) {
+            let above = joints[k].parent.filter(|&p| is_head(p)).map_or(Quat::IDENTITY, |p| turn[p]);
+            turn[k] = above * frame[k];
+            let angle = turn[k].angle_between(Quat::IDENTITY).to_degrees();
+            worst = worst.max(angle);
+            over |= angle > HEAD_TURN_LIMIT_DEG;
+        }
+        frames += usize::from(over);
+    }
+    (frames > 0).then_some((worst, frames))
 }
 
 /// Height of the root above the lowest joint in the rest pose.
@@ -673,6 +707,14 @@ impl Synthesizer {
             }
             None => (source.skeleton.clone(), m.clone()),
         };
+        if let Some((angle, frames)) = head_turned_away(&self.rig, &motion) {
+            return Err(GenerateError::Input(format!(
+                "motion `{name}`: the head turns up to {angle:.0}° against the chest ({frames} of {} frames past \
+                 {HEAD_TURN_LIMIT_DEG}°); no neck turns so far, so the source's head markers were likely \
+                 labelled back to front",
+                motion.frame_count()
+            )));
+        }
         let rate = self.config.frame_rate;
         let mut motion = if motion.frame_rate == rate { motion } else { motion.resampled(rate) };
         if let Some(max) = self.config.max_frames {

@@ -377,6 +377,30 @@ fn prepare_resamples_cuts_and_retargets() {
 }
 
 #[test]
+fn prepare_refuses_a_head_facing_backwards() {
+    // A source whose head markers are back to front solves to a head turned half round
+    // against the chest (two CMU salsa takes); a turn a neck can make passes.
+    let rig = Rig::body24();
+    let s = synth(SynthConfig::default());
+    let src = &sources(&rig, 1, 100)[0];
+    let (neck, head, n) = (rig.index("neck").unwrap(), rig.index("head").unwrap(), src.motion.joint_count);
+    let turned = |degrees: f32, frames: std::ops::Range<usize>| {
+        let mut m = src.clone();
+        for f in frames {
+            m.motion.rotations[f * n + neck] = Quat::from_rotation_z(degrees.to_radians());
+            m.motion.rotations[f * n + head] = Quat::from_rotation_z(degrees.to_radians());
+        }
+        m
+    };
+    assert!(s.prepare(&turned(40.0, 0..100)).is_ok());
+    let e = s.prepare(&turned(90.0, 10..30)).unwrap_err().to_string();
+    assert!(
+        e.starts_with("motion `lib/m00`: the head turns up to 180° against the chest (20 of 100 frames past 120°)"),
+        "{e}"
+    );
+}
+
+#[test]
 fn configs_round_trip_and_reject_unknown_settings() {
     let c = SynthConfig { seed: 5, max_frames: Some(9), corruption: CorruptionConfig::holden(), ..Default::default() };
     let json = serde_json::to_string(&c).unwrap();
