@@ -98,6 +98,12 @@ pub(crate) fn log(q: DQuat) -> glam::DVec3 {
     if q.w < 0.0 { (-q).to_scaled_axis() } else { q.to_scaled_axis() }
 }
 
+/// [`log`] in f32, for the per-frame fit: the same test figures to six digits, where f64's
+/// `atan2` was 3% of a solve.
+pub(crate) fn log_f32(q: Quat) -> glam::Vec3 {
+    if q.w < 0.0 { (-q).to_scaled_axis() } else { q.to_scaled_axis() }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

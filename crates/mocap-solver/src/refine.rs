@@ -506,10 +506,7 @@ fn refine_frame(
         let weight = f64::from(settings.pose_prior);
         for (a, term) in fit.pose_prior.iter().enumerate() {
             let Some((inverse_mean, precision)) = term else { continue };
-            // `log` in f32: the same test figures to six digits, where f64's atan2 was 3% of a
-            // solve.
-            let q = *inverse_mean * local[a];
-            let v = (if q.w < 0.0 { -q } else { q }).to_scaled_axis().as_dvec3();
+            let v = crate::pose_prior::log_f32(*inverse_mean * local[a]).as_dvec3();
             let g = DMat3::from_quat(world[a].0.as_dquat());
             let block = g * *precision * g.transpose() * weight;
             let rows: [[f64; 3]; 3] = std::array::from_fn(|r| block.row(r).to_array());
