@@ -38,9 +38,17 @@ use nalgebra::{DMatrix, DVector};
 pub struct Refinement {
     /// Gauss-Newton iterations per frame (0: no refinement).
     pub iterations: usize,
-    /// Weight of the pull back to the network's pose: squared metres of marker error
-    /// per squared radian of joint rotation.
+    /// Weight of the pull back to the network's pose in the fit of the whole take to the
+    /// calibrated body: squared metres of marker error per squared radian of joint rotation.
     pub prior: f32,
+    /// The same pull in the calibration rounds. Stronger there than in the final fit: the
+    /// rounds' poses set which way each segment's frame drifts, and the network's poses hold
+    /// it better than the markers alone, while the final fit gains from following the
+    /// markers more closely. Validation, shipped model: 3e-3 in both, JPE 11.28 mm and JOE
+    /// 7.84 deg; 1e-3 in both, 11.09 and 7.73; 3e-3 here and 6e-4 in the final fit, 11.03
+    /// and 7.56 (1e-2 here: 11.42 and 7.60; 3e-4 in the final fit: 11.08 and 7.55).
+    #[serde(default = "Refinement::default_calibration_prior")]
+    pub calibration_prior: f32,
     /// Residuals up to this (or the frame's median residual, if larger) count fully;
     /// beyond, their weight falls off as `huber / residual`. Metres.
     pub huber: f32,
@@ -81,6 +89,7 @@ impl Refinement {
     pub const OFF: Refinement = Refinement {
         iterations: 0,
         prior: 0.0,
+        calibration_prior: 0.0,
         huber: 0.0,
         cutoff: 0.0,
         calibration_rounds: 0,
@@ -89,6 +98,10 @@ impl Refinement {
         calibration_frames: 0,
         pose_prior: 0.0,
     };
+
+    fn default_calibration_prior() -> f32 {
+        Refinement::default().calibration_prior
+    }
 
     fn default_calibration_cutoff() -> f32 {
         Refinement::default().calibration_cutoff
@@ -111,7 +124,8 @@ impl Default for Refinement {
     fn default() -> Refinement {
         Refinement {
             iterations: 3,
-            prior: 3e-3,
+            prior: 6e-4,
+            calibration_prior: 3e-3,
             huber: 0.01,
             cutoff: 0.1,
             calibration_rounds: 12,
@@ -225,9 +239,10 @@ pub fn fit_take(
         let mut sample_root: Vec<Vec3> = sample.iter().map(|&f| root[f]).collect();
         let sample_markers: Vec<Vec3> = sample.iter().flat_map(|&f| markers[cells(f)].iter().copied()).collect();
         let sample_valid: Vec<bool> = sample.iter().flat_map(|&f| valid[cells(f)].iter().copied()).collect();
+        let rounds = Refinement { prior: settings.calibration_prior, ..*settings };
         for _ in 0..settings.calibration_rounds {
             let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
-            refine_take(&body, &mut sample_local, &mut sample_root, &sample_markers, &sample_valid, settings);
+            refine_take(&body, &mut sample_local, &mut sample_root, &sample_markers, &sample_valid, &rounds);
             (offsets, configuration) =
                 calibrate_body(&body, &sample_local, &sample_root, &sample_markers, &sample_valid, settings);
         }
