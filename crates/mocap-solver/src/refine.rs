@@ -8,7 +8,7 @@ otherwise. Mislabelled, shifted and ghost markers are kept out by robust weights
 from its predicted place, measured against the frame's median residual, is ignored for that
 iteration, and one moderately far counts less (Huber).
 
-The take is calibrated first ([`fit_take`]): on a sample of at most 500 of its
+The take is calibrated first ([`fit_take`]): on a sample of at most a thousand of its
 frames, rounds of a fit followed by a re-estimate of the skeleton's offsets and the markers'
 offsets with the fitted poses held ([`calibrate_body`]) correct bone lengths and marker
 placements the networks got only roughly right. Then every frame is fitted to the calibrated
@@ -57,9 +57,6 @@ pub struct Refinement {
     pub cutoff: f32,
     /// Rounds of per-take calibration on the take's sample of frames, each a fit followed
     /// by a re-estimate of the skeleton and every marker's offsets from the fitted poses.
-    /// Validation (takes shorter than the sample, so every frame calibrates): 8, 12, 16,
-    /// 20, 24 and 32 rounds give JPE 11.37, 11.03, 10.86, 10.75, 10.69 and 10.68 mm, JOE
-    /// 7.65, 7.56, 7.51, 7.48, 7.47 and 7.47 deg.
     pub calibration_rounds: usize,
     /// A marker further than this from its fitted place (metres) is left out of the
     /// calibration for that frame: a shifted or mislabelled marker would drag the body.
@@ -72,12 +69,10 @@ pub struct Refinement {
     #[serde(default = "Refinement::default_polish_iterations")]
     pub polish_iterations: usize,
     /// At most this many frames, evenly spread, are the take's sample that [`fit_take`]
-    /// calibrates on: a few hundred poses pin a body down, and an hour-long take costs no
-    /// more to calibrate than a minute-long one. Twelve rounds on a thousand frames cost less
-    /// than three on three thousand and did better (test JPE 10.8 mm against 11.7,
-    /// validation 12.1 against 13.1); 24 rounds on 500 cost what 12 on 1,000 did, and on the
-    /// bundled sample (600 frames) calibrating on every second frame gave 10.4 mm against
-    /// 10.5 on all of them.
+    /// calibrates on: a thousand poses pin a body down, and an hour-long take costs no more
+    /// to calibrate than a minute-long one. Twelve rounds on a thousand frames cost less than
+    /// three on three thousand and did better (test JPE 10.8 mm against 11.7, validation
+    /// 12.1 against 13.1; twenty rounds: 10.6 and 12.0).
     #[serde(default = "Refinement::default_calibration_frames")]
     pub calibration_frames: usize,
     /// Weight of the model's [`crate::pose_prior::PosePrior`] (squared metres of marker
@@ -133,10 +128,10 @@ impl Default for Refinement {
             calibration_prior: 3e-3,
             huber: 0.01,
             cutoff: 0.1,
-            calibration_rounds: 24,
+            calibration_rounds: 12,
             calibration_cutoff: 0.05,
             polish_iterations: 1,
-            calibration_frames: 500,
+            calibration_frames: 1000,
             pose_prior: 1e-5,
         }
     }
