@@ -515,10 +515,13 @@ impl Default for SolverTraining {
             normalisation: Normalisation { window: TRAINING_WINDOW, ..Normalisation::default() },
             sizes: NetworkSizes::new(),
             reliability: TrainingConfig::new().with_hidden(256).with_blocks(2).with_steps(4000).with_log_every(100),
-            skeleton: run(3000, 128, 1e-3, 60.0),
-            config: run(3000, 128, 1e-3, 240.0),
-            motion: run(20_000, 64, 1e-3, 1200.0),
-            solver: run(100_000, 64, 1e-3, 2100.0),
+            // 100 minutes of networks, about 102 in all on 1,000 takes: the 2-hour budget with
+            // room for a busier machine. Against 60 minutes, test JOE 7.15 -> 7.07 degrees and
+            // JPE 10.40 -> 10.38 mm (bench/runs/2026-12-21-refinement.md).
+            skeleton: run(3000, 128, 1e-3, 100.0),
+            config: run(3000, 128, 1e-3, 400.0),
+            motion: run(20_000, 64, 1e-3, 2000.0),
+            solver: run(100_000, 64, 1e-3, 3500.0),
             direct: false,
             aggregate: true,
             max_takes: 0,

@@ -31,7 +31,7 @@ pub struct TrainArgs {
     /// learning-rate decay follows its budget). MoCap-Solver splits it over its stages in
     /// the shipped recipe's proportions (skeleton 2%, configuration 7%, motion 33%,
     /// solver 58%); the Holden baseline spends it on its network. 0: the recipe's own
-    /// budgets (MoCap-Solver: 60 min) or no limit (Holden).
+    /// budgets (MoCap-Solver: 100 min) or no limit (Holden).
     #[arg(long, value_name = "MIN", default_value_t = 0.0)]
     pub minutes: f64,
     /// MoCap-Solver: folder for checkpoints (default: OUT.checkpoints beside the model);
