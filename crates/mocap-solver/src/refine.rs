@@ -46,7 +46,9 @@ pub struct Refinement {
     /// it better than the markers alone, while the final fit gains from following the
     /// markers more closely. Validation, shipped model: 3e-3 in both, JPE 11.28 mm and JOE
     /// 7.84 deg; 1e-3 in both, 11.09 and 7.73; 3e-3 here and 6e-4 in the final fit, 11.03
-    /// and 7.56 (1e-2 here: 11.42 and 7.60; 3e-4 in the final fit: 11.08 and 7.55).
+    /// and 7.56 (1e-2 here: 11.42 and 7.60; 3e-4 in the final fit: 11.08 and 7.55). With the
+    /// retrained model, 5e-3 here: validation 10.84 / 7.36 -> 10.87 / 7.31, test JOE 7.07 ->
+    /// 7.00, and the real HDM05 take 16.3 -> 16.2 mm (8e-3: test JPE 10.51, JOE 6.95).
     #[serde(default = "Refinement::default_calibration_prior")]
     pub calibration_prior: f32,
     /// Residuals up to this (or the frame's median residual, if larger) count fully;
@@ -125,7 +127,7 @@ impl Default for Refinement {
         Refinement {
             iterations: 3,
             prior: 6e-4,
-            calibration_prior: 3e-3,
+            calibration_prior: 5e-3,
             huber: 0.01,
             cutoff: 0.1,
             calibration_rounds: 12,
