@@ -396,6 +396,26 @@ fn r11_kyowadengyo_reads_11_points_152_frames() {
     assert!(file.warnings.iter().any(|w| w.message.contains("only with 11")), "{:?}", file.warnings);
 }
 
+/// Issue 24, item 8: Motion Analysis EVaRT writes ANALOG:RATE 1000 at 60 Hz and 17 samples
+/// a frame in its header, but stores 16 (28 x 16 analog words after the 22 points of each
+/// frame): read with 17, every frame after the first is misaligned and 11% of the points
+/// came out as gaps. ezc3d reads 16 too; the first marker at frame 219 is its value.
+#[test]
+fn r24_evart_analog_samples_per_frame_from_the_data() {
+    let Some(dir) = testdata("c3d") else { return };
+    let file = read(&dir.join("c3dorg_s11_evart.c3d"));
+    let t = &file.take;
+    assert_eq!((t.marker_count(), t.frame_count()), (22, 243));
+    assert_eq!((t.analog.channels.len(), t.analog.sample_count), (28, 243 * 16));
+    assert_eq!(t.analog.rate, 960.0);
+    assert_eq!(t.valid.iter().filter(|v| **v).count(), 5271, "ezc3d reads 5271 valid points");
+    let p = t.positions[219 * 22] * 1000.0;
+    let ezc3d = Vec3::new(-1957.899, 41.965, 186.866);
+    // The file is Y up; the take is Z up: compare lengths and the vertical separately.
+    assert!((p.length() - ezc3d.length()).abs() < 0.05, "frame 219 marker 0 at {p} mm");
+    assert!(file.warnings.iter().any(|w| w.message.contains("not a whole multiple")), "{:?}", file.warnings);
+}
+
 /// Issue 11, defect 2: POINT:DATA_START 1 (the header block) while the header's word 9
 /// fits the file: the header wins, with a warning; when neither fits, a clear error.
 #[test]

@@ -53,6 +53,14 @@ const KNOWN: &[Known] = &[
                  12 points per frame, misaligned (py-c3d refuses the disagreement)",
     },
     Known {
+        file: "c3dorg_s11_evart.c3d",
+        reader: Reader::Ezc3d,
+        check: Check::Analog,
+        reason: "ANALOG:SCALE holds 24 values for the 28 channels ANALOG:USED declares; ezc3d reads past \
+                 the array for channels 24-27 (F4Z..M4Z: values like 1.5e-323, uninitialised memory), \
+                 we scale them by 1, as all 24 declared scales are; channels 0-23 agree",
+    },
+    Known {
         file: "c3dorg_s28_type1.c3d",
         reader: Reader::Ezc3d,
         check: Check::Any,
