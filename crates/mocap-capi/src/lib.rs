@@ -41,7 +41,7 @@ assert!(message.contains("/no/such/take.c3d"), "{message}");
 */
 #![deny(missing_docs)]
 
-use mocap_core::{LengthUnit, MarkerTake, Motion, Skeleton, Vec3};
+use mocap_core::{LengthUnit, MarkerTake, Motion, Skeleton};
 use mocap_formats::{Format, ReadOptions, Scene, WriteOptions};
 use mocap_solver::capture::{Model, SolveOptions, SolverKind};
 use mocap_solver::inference::ModelError;
@@ -366,9 +366,6 @@ pub unsafe extern "C" fn mocap_take_from_arrays(
         if n.checked_mul(3 * size_of::<f32>()).is_none_or(|b| b > isize::MAX as usize) {
             return Err(too_large());
         }
-        if !(frame_rate.is_finite() && frame_rate > 0.0) {
-            return Err(Failure::new(MocapStatus::InvalidArgument, format!("frame_rate {frame_rate} is not positive")));
-        }
         if labels.is_null() && markers > 0 {
             return Err(null("labels"));
         }
@@ -382,30 +379,13 @@ pub unsafe extern "C" fn mocap_take_from_arrays(
         if xyz.is_null() && n > 0 {
             return Err(null("xyz"));
         }
-        let mut take = MarkerTake::new(frame_rate, names, frames);
-        if n > 0 {
-            // SAFETY: non-NULL, `n * 3` floats (the caller's contract).
-            let xyz = unsafe { std::slice::from_raw_parts(xyz, n * 3) };
-            // SAFETY: NULL or `n` bytes (the caller's contract).
-            let valid = (!valid.is_null()).then(|| unsafe { std::slice::from_raw_parts(valid, n) });
-            for i in 0..n {
-                let p = Vec3::new(xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]);
-                let measured = match valid {
-                    Some(v) if v[i] != 0 && !p.is_finite() => {
-                        return Err(Failure::new(
-                            MocapStatus::InvalidArgument,
-                            format!("frame {} marker {} is marked valid but is not finite", i / markers, i % markers),
-                        ));
-                    }
-                    Some(v) => v[i] != 0,
-                    None => p.is_finite(),
-                };
-                if measured {
-                    take.positions[i] = p;
-                    take.valid[i] = true;
-                }
-            }
-        }
+        // SAFETY: non-NULL, `n * 3` floats (the caller's contract).
+        let xyz = if n > 0 { unsafe { std::slice::from_raw_parts(xyz, n * 3) } } else { &[] };
+        // SAFETY: NULL or `n` bytes (the caller's contract).
+        let valid: Option<Vec<bool>> =
+            (!valid.is_null()).then(|| unsafe { std::slice::from_raw_parts(valid, n) }.iter().map(|&v| v != 0).collect());
+        let take = MarkerTake::from_flat(frame_rate, names, frames, xyz, valid.as_deref())
+            .map_err(|e| Failure::new(MocapStatus::InvalidArgument, e))?;
         into_out(out_take, new_take(take));
         Ok(())
     })

@@ -119,6 +119,51 @@ impl MarkerTake {
         }
     }
 
+    /// A take from flat arrays, as a DCC or a C caller holds them: `xyz` is `frames *
+    /// labels.len() * 3` floats (frame-major, metres, Z up) and `valid`, when given, one flag
+    /// per position; without it a position is measured where its coordinates are finite (NaN
+    /// marks a gap). Errors name the first array or position that does not fit.
+    pub fn from_flat(
+        frame_rate: f64,
+        labels: Vec<String>,
+        frames: usize,
+        xyz: &[f32],
+        valid: Option<&[bool]>,
+    ) -> Result<MarkerTake, String> {
+        if !(frame_rate.is_finite() && frame_rate > 0.0) {
+            return Err(format!("frame_rate {frame_rate} is not positive"));
+        }
+        let markers = labels.len();
+        let n = frames.checked_mul(markers).ok_or_else(|| format!("{frames} frames x {markers} markers is too large"))?;
+        if xyz.len() != n * 3 {
+            return Err(format!("xyz holds {} floats, {frames} frames x {markers} markers need {}", xyz.len(), n * 3));
+        }
+        if let Some(v) = valid
+            && v.len() != n
+        {
+            return Err(format!("valid holds {} flags, {frames} frames x {markers} markers need {n}", v.len()));
+        }
+        let mut take = MarkerTake::new(frame_rate, labels, frames);
+        for (i, p) in xyz.chunks_exact(3).map(|c| Vec3::new(c[0], c[1], c[2])).enumerate() {
+            let measured = match valid {
+                Some(v) if v[i] && !p.is_finite() => {
+                    return Err(format!(
+                        "frame {} marker {} is marked valid but is not finite",
+                        i / markers,
+                        i % markers
+                    ));
+                }
+                Some(v) => v[i],
+                None => p.is_finite(),
+            };
+            if measured {
+                take.positions[i] = p;
+                take.valid[i] = true;
+            }
+        }
+        Ok(take)
+    }
+
     /// Number of markers.
     pub fn marker_count(&self) -> usize {
         self.labels.len()
@@ -224,5 +269,18 @@ mod tests {
         assert_eq!(take.valid_ratio(), 0.5);
         take.clear_position(1, 0);
         assert_eq!(take.position(1, 0), None);
+    }
+
+    #[test]
+    fn flat_arrays_become_a_take_or_a_clear_error() {
+        let xyz = [0.0, 0.0, 1.0, f32::NAN, 0.0, 0.0];
+        let take = MarkerTake::from_flat(60.0, vec!["A".into(), "B".into()], 1, &xyz, None).unwrap();
+        assert_eq!((take.position(0, 0), take.position(0, 1)), (Some(Vec3::Z), None));
+        let masked = MarkerTake::from_flat(60.0, vec!["A".into(), "B".into()], 1, &xyz, Some(&[false, false])).unwrap();
+        assert_eq!(masked.valid, [false, false]);
+        let err = MarkerTake::from_flat(60.0, vec!["A".into(), "B".into()], 1, &xyz, Some(&[true, true]));
+        assert_eq!(err.unwrap_err(), "frame 0 marker 1 is marked valid but is not finite");
+        assert!(MarkerTake::from_flat(60.0, vec!["A".into()], 1, &xyz, None).unwrap_err().contains("need 3"));
+        assert!(MarkerTake::from_flat(0.0, vec![], 0, &[], None).unwrap_err().contains("not positive"));
     }
 }
