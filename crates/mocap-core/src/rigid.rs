@@ -1,9 +1,133 @@
-//! Small dense linear algebra for rigid fits, shared by the solver's registration and
-//! the marker-set calibration: Horn's closed-form best rotation and the symmetric
-//! eigen-problems it rests on (glam has neither, and matrices of order 3 and 4 need no
-//! linear-algebra crate).
+//! The rigid (Horn) fit, shared by the solver's registration, the marker-set calibration
+//! and the CLI's comparison with a ground truth: the moments of point pairs, Horn's
+//! closed-form best rotation and the small symmetric eigen-problems it rests on (glam has
+//! none of them, and matrices of order 3 and 4 need no linear-algebra crate).
 
-use glam::DQuat;
+use glam::{DQuat, DVec3};
+
+/// The rigid motion `(R, t)` minimising `Σ |R a + t - b|²` over the pairs `(a, b)`, by
+/// Horn's closed form: `R` is the unit quaternion maximising `qᵀ N q` for the 4×4 matrix
+/// `N` built from the cross-covariance, its top eigenvector. The identity for no pairs.
+pub fn rigid_fit(pairs: &[(DVec3, DVec3)]) -> (DQuat, DVec3) {
+    weighted_moments(pairs.iter().map(|&(a, b)| (a, b, 1.0)), Centring::Centroids)
+        .map_or((DQuat::IDENTITY, DVec3::ZERO), |m| m.fit())
+}
+
+/// How [`weighted_moments`] accumulates its sums (the two give the same moments up to
+/// rounding; each caller keeps the one its numbers were made with).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Centring {
+    /// The centroids first, then the moments of the centred points (two passes).
+    Centroids,
+    /// One pass of moments about the first pair's points (a shift that keeps the centring
+    /// from cancelling digits), centred algebraically after.
+    FirstPair,
+}
+
+/// The weighted moments of point pairs `(a, b)` that a rigid fit of `a` onto `b` rests on.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairMoments {
+    /// The sum of the weights.
+    pub total: f64,
+    /// The weighted centroid of the `a`.
+    pub source_centre: DVec3,
+    /// The weighted centroid of the `b`.
+    pub target_centre: DVec3,
+    /// `Σ w (a - ā)(a - ā)ᵀ`.
+    pub source_covariance: [[f64; 3]; 3],
+    /// `Σ w (b - b̄)(b - b̄)ᵀ`.
+    pub target_covariance: [[f64; 3]; 3],
+    /// `Σ w (a - ā)(b - b̄)ᵀ`, Horn's cross-covariance.
+    pub cross: [[f64; 3]; 3],
+}
+
+impl PairMoments {
+    /// Horn's rotation of the pairs.
+    pub fn rotation(&self) -> DQuat {
+        horn_rotation(&self.cross)
+    }
+
+    /// The rigid motion `(R, t)` minimising `Σ w |R a + t - b|²`.
+    pub fn fit(&self) -> (DQuat, DVec3) {
+        let q = self.rotation();
+        (q, self.target_centre - q * self.source_centre)
+    }
+}
+
+/// The moments of weighted pairs `(a, b, w)`; `None` when there are none or the weights sum
+/// to zero or less.
+pub fn weighted_moments(
+    pairs: impl Iterator<Item = (DVec3, DVec3, f64)> + Clone,
+    centring: Centring,
+) -> Option<PairMoments> {
+    let (s0, t0) = match centring {
+        Centring::FirstPair => {
+            let (a, b, _) = pairs.clone().next()?;
+            (a, b)
+        }
+        Centring::Centroids => {
+            let mut total = 0.0f64;
+            let (mut sa, mut sb) = (DVec3::ZERO, DVec3::ZERO);
+            for (a, b, w) in pairs.clone() {
+                total += w;
+                sa += w * a;
+                sb += w * b;
+            }
+            if total <= 0.0 {
+                return None;
+            }
+            (sa / total, sb / total)
+        }
+    };
+    let mut total = 0.0f64;
+    let (mut sc, mut tc) = ([0.0f64; 3], [0.0f64; 3]);
+    let (mut cov_s, mut cov_t, mut cross) = ([[0.0f64; 3]; 3], [[0.0f64; 3]; 3], [[0.0f64; 3]; 3]);
+    for (a, b, w) in pairs {
+        let a = (a - s0).to_array();
+        let b = (b - t0).to_array();
+        total += w;
+        for r in 0..3 {
+            sc[r] += w * a[r];
+            tc[r] += w * b[r];
+            for c in 0..3 {
+                cov_s[r][c] += w * a[r] * a[c];
+                cov_t[r][c] += w * b[r] * b[c];
+                cross[r][c] += w * a[r] * b[c];
+            }
+        }
+    }
+    if total <= 0.0 {
+        return None;
+    }
+    if centring == Centring::Centroids {
+        // The points were centred on their centroids already.
+        return Some(PairMoments {
+            total,
+            source_centre: s0,
+            target_centre: t0,
+            source_covariance: cov_s,
+            target_covariance: cov_t,
+            cross,
+        });
+    }
+    sc = sc.map(|x| x / total);
+    tc = tc.map(|x| x / total);
+    for r in 0..3 {
+        for c in 0..3 {
+            cov_s[r][c] -= total * sc[r] * sc[c];
+            cov_t[r][c] -= total * tc[r] * tc[c];
+            cross[r][c] -= total * sc[r] * tc[c];
+        }
+    }
+    Some(PairMoments {
+        total,
+        source_centre: DVec3::from_array(sc) + s0,
+        target_centre: DVec3::from_array(tc) + t0,
+        source_covariance: cov_s,
+        target_covariance: cov_t,
+        cross,
+    })
+}
 
 /// Horn's rotation from the cross-covariance `s[a][b] = Σ w source'_a target'_b`: the
 /// eigenvector (w, x, y, z) of the largest eigenvalue of his 4x4 matrix.

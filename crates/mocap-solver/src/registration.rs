@@ -37,7 +37,7 @@ picks the frame of smallest rotation over the whole window with no reliability n
 its numbers come with oracle registration. Here the transform only ever sees raw markers.
 */
 
-use mocap_core::rigid::{horn_rotation, symmetric_eigen, symmetric_eigenvalues3};
+use mocap_core::rigid::{Centring, PairMoments, symmetric_eigen, symmetric_eigenvalues3, weighted_moments};
 use mocap_core::{Quat, Vec3};
 
 /// A rigid transform (rotation then translation, no scale): `p ↦ rotation * p + translation`.
@@ -149,42 +149,16 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
     let used = |i: usize| weights[i] > 0.0 && weights[i].is_finite() && source[i].is_finite() && target[i].is_finite();
 
     // One pass of weighted moments about the first point used (a shift that keeps the
-    // centring below from cancelling digits), then centred algebraically.
-    let Some(first) = (0..source.len()).find(|&i| used(i)) else {
+    // centring from cancelling digits), then centred algebraically.
+    let pairs = (0..source.len())
+        .filter(|&i| used(i))
+        .map(|i| (source[i].as_dvec3(), target[i].as_dvec3(), f64::from(weights[i])));
+    let Some(moments) = weighted_moments(pairs, Centring::FirstPair) else {
         return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
     };
-    let (s0, t0) = (source[first].as_dvec3(), target[first].as_dvec3());
-    let mut total = 0.0f64;
-    let (mut sc, mut tc) = ([0.0f64; 3], [0.0f64; 3]);
-    let (mut cov_s, mut cov_t, mut cross) = ([[0.0f64; 3]; 3], [[0.0f64; 3]; 3], [[0.0f64; 3]; 3]);
-    for i in (first..source.len()).filter(|&i| used(i)) {
-        let w = f64::from(weights[i]);
-        let a = (source[i].as_dvec3() - s0).to_array();
-        let b = (target[i].as_dvec3() - t0).to_array();
-        total += w;
-        for r in 0..3 {
-            sc[r] += w * a[r];
-            tc[r] += w * b[r];
-            for c in 0..3 {
-                cov_s[r][c] += w * a[r] * a[c];
-                cov_t[r][c] += w * b[r] * b[c];
-                cross[r][c] += w * a[r] * b[c];
-            }
-        }
-    }
-    if total <= 0.0 {
-        return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
-    }
-    sc = sc.map(|x| x / total);
-    tc = tc.map(|x| x / total);
-    for r in 0..3 {
-        for c in 0..3 {
-            cov_s[r][c] -= total * sc[r] * sc[c];
-            cov_t[r][c] -= total * tc[r] * tc[c];
-            cross[r][c] -= total * sc[r] * tc[c];
-        }
-    }
-    let (sc, tc) = (std::array::from_fn(|k| sc[k] + s0[k]), std::array::from_fn(|k| tc[k] + t0[k]));
+    let PairMoments { total, source_centre, target_centre, source_covariance: cov_s, target_covariance: cov_t, cross } =
+        moments;
+    let (sc, tc) = (source_centre.to_array(), target_centre.to_array());
     let (shape_s, shape_t) = (shape(cov_s, total), shape(cov_t, total));
     let degeneracy = match (shape_s, shape_t) {
         (Degeneracy::Coincident, _) | (_, Degeneracy::Coincident) => Degeneracy::Coincident,
@@ -204,7 +178,7 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
             }
             Quat::from_rotation_arc(to_vec3(axis_s), to_vec3(v))
         }
-        _ => horn_rotation(&cross).as_quat().normalize(),
+        _ => moments.rotation().as_quat().normalize(),
     };
     let translation = to_vec3(tc) - rotation * to_vec3(sc);
     let transform = RigidTransform { rotation, translation };

@@ -81,7 +81,7 @@ assert_eq!(MarkerSet::from_json(bad, &rig).unwrap_err().to_string(), "marker `A`
 
 use crate::rig::{BodyPart, Rig};
 use glam::{DMat3, DQuat, DVec3};
-use mocap_core::rigid::horn_rotation;
+use mocap_core::rigid::rigid_fit;
 use mocap_core::{MarkerTake, Motion, Quat, Skeleton, Vec3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -436,9 +436,60 @@ impl MarkerSet {
 
     fn place(&self, world: &[(Quat, Vec3)], out: &mut [Vec3]) {
         for (x, m) in out.iter_mut().zip(&self.markers) {
-            *x = m.influences.iter().map(|i| i.weight * (world[i.joint].0 * i.offset + world[i.joint].1)).sum();
+            *x = skin(&m.influences, world);
         }
     }
+}
+
+/// A joint's world transform as linear blend skinning reads it: where it puts a marker's
+/// offset, scaled by the marker's weight for the joint.
+pub trait JointTransform {
+    /// A world position.
+    type Point: std::iter::Sum;
+
+    /// `w (R offset + p)`.
+    fn weighted(&self, offset: Vec3, weight: f32) -> Self::Point;
+}
+
+/// Rotation and position, as [`Motion::world_transforms`] gives them.
+impl JointTransform for (Quat, Vec3) {
+    type Point = Vec3;
+
+    fn weighted(&self, offset: Vec3, weight: f32) -> Vec3 {
+        (self.0 * offset + self.1) * weight
+    }
+}
+
+/// Rotation matrix and position in f64 (the calibration's sums).
+impl JointTransform for (DMat3, DVec3) {
+    type Point = DVec3;
+
+    fn weighted(&self, offset: Vec3, weight: f32) -> DVec3 {
+        (self.0 * offset.as_dvec3() + self.1) * weight as f64
+    }
+}
+
+/// A joint's rest position with the identity rotation (the rest, or T-, pose).
+impl JointTransform for Vec3 {
+    type Point = Vec3;
+
+    fn weighted(&self, offset: Vec3, weight: f32) -> Vec3 {
+        (*self + offset) * weight
+    }
+}
+
+/// One marker by linear blend skinning: `Σ_k w_k (R_k offset_k + p_k)` over its influences,
+/// in their order, with `world` the joints' world transforms.
+///
+/// # Panics
+/// If an influence names a joint `world` does not have.
+pub fn skin<T: JointTransform>(influences: &[Influence], world: &[T]) -> T::Point {
+    influences.iter().map(|i| world[i.joint].weighted(i.offset, i.weight)).sum()
+}
+
+/// Every marker of a configuration (one influence list per marker) by [`skin`].
+pub fn skin_all<T: JointTransform>(configuration: &[Vec<Influence>], world: &[T]) -> Vec<T::Point> {
+    configuration.iter().map(|influences| skin(influences, world)).collect()
 }
 
 /// How a marker take's world frame relates to the motion's.
@@ -571,13 +622,7 @@ impl Data {
 
     /// Skinned position of marker `influences` in used frame `f`.
     fn predict(&self, influences: &[Influence], f: usize) -> DVec3 {
-        influences
-            .iter()
-            .map(|i| {
-                let (r, p) = self.world[f][i.joint];
-                (r * i.offset.as_dvec3() + p) * i.weight as f64
-            })
-            .sum()
+        skin(influences, &self.world[f])
     }
 
     /// The transform (take -> motion frame) that best overlays the measurements on the
@@ -761,29 +806,6 @@ pub fn calibrate(
     let world = if options.world == WorldFrame::Fit { data.register(&set) } else { world };
     let report = data.report(&set, world);
     Ok((set, report))
-}
-
-/// The rigid motion `(R, t)` minimising `Σ |R a + t - b|²` over the pairs `(a, b)`, by
-/// Horn's closed form: `R` is the unit quaternion maximising `qᵀ N q` for the 4×4 matrix
-/// `N` built from the cross-covariance, its top eigenvector.
-fn rigid_fit(pairs: &[(DVec3, DVec3)]) -> (DQuat, DVec3) {
-    if pairs.is_empty() {
-        return (DQuat::IDENTITY, DVec3::ZERO);
-    }
-    let count = pairs.len() as f64;
-    let ca = pairs.iter().map(|p| p.0).sum::<DVec3>() / count;
-    let cb = pairs.iter().map(|p| p.1).sum::<DVec3>() / count;
-    let mut s = [[0.0f64; 3]; 3]; // s[i][j] = Σ a_i b_j
-    for (a, b) in pairs {
-        let (a, b) = ((*a - ca).to_array(), (*b - cb).to_array());
-        for i in 0..3 {
-            for j in 0..3 {
-                s[i][j] += a[i] * b[j];
-            }
-        }
-    }
-    let q = horn_rotation(&s);
-    (q, cb - q * ca)
 }
 
 #[cfg(test)]

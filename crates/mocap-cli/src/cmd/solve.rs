@@ -219,16 +219,8 @@ fn truth_error(
     }
     let mean = |v: &[glam::DVec3]| v.iter().sum::<glam::DVec3>() / v.len() as f64;
     let (co, ct) = (mean(&ours), mean(&theirs));
-    let mut cov = [[0.0f64; 3]; 3];
-    for (o, t) in ours.iter().zip(&theirs) {
-        let (a, b) = ((*t - ct).to_array(), (*o - co).to_array());
-        for (r, row) in cov.iter_mut().enumerate() {
-            for (c, v) in row.iter_mut().enumerate() {
-                *v += a[r] * b[c];
-            }
-        }
-    }
-    let rotation = mocap_core::rigid::horn_rotation(&cov);
+    let truth_onto_ours: Vec<(glam::DVec3, glam::DVec3)> = theirs.iter().copied().zip(ours.iter().copied()).collect();
+    let (rotation, _) = mocap_core::rigid::rigid_fit(&truth_onto_ours);
     let n = ours.len() as f64;
     let jpe_mm = 1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(*t)).sum::<f64>() / n;
     let aligned_mm =
