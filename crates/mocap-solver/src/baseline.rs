@@ -17,8 +17,7 @@ use crate::data::{
     Examples, TakeSet, clean_takes, holden_examples, holden_features, reliability_examples, rest_markers,
 };
 use crate::inference::{
-    Aligned, HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise,
-    score_reliability,
+    HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise, score_reliability,
 };
 use crate::normalise::{
     Normalisation, RegistrationInputs, RegistrationStrategy, clean_windows, normaliser, window_spans,
@@ -31,7 +30,6 @@ use mocap_synth::markerset::{Influence, MarkerSet};
 use mocap_synth::shard::{Split, TakeRecord};
 use std::collections::VecDeque;
 use std::ops::Range;
-use std::path::Path;
 
 /// The `kind` of a Holden-baseline [`ModelCard`].
 pub const KIND: &str = "holden2018";
@@ -88,9 +86,6 @@ pub struct HoldenModel {
     pub reliability: Option<ReliabilityNet>,
 }
 
-static HOLDEN_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/holden/holden.bpk"));
-static RELIABILITY_WEIGHTS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/holden/reliability.bpk"));
-
 /// A solved take, frame-major (`frame * joints + joint`), in global coordinates.
 #[derive(Clone, Debug)]
 pub struct SolvedTake {
@@ -124,59 +119,7 @@ impl SolvedTake {
 }
 
 impl HoldenModel {
-    /// Saves the model folder (created if needed).
-    ///
-    /// # Errors
-    /// If a file cannot be written.
-    pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
-        std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_owned(), source })?;
-        let card = dir.join("model.json");
-        let json = serde_json::to_string_pretty(&self.card).expect("a model card serialises");
-        std::fs::write(&card, json).map_err(|source| ModelError::Io { path: card, source })?;
-        self.net.0.save(&dir.join("holden"))?;
-        if let Some(r) = &self.reliability {
-            r.0.save(&dir.join("reliability"))?;
-        }
-        Ok(())
-    }
-
-    /// Loads a model folder written by [`HoldenModel::save`].
-    ///
-    /// # Errors
-    /// If a file is missing or malformed, or the card is not a Holden model's.
-    pub fn load(dir: &Path) -> Result<HoldenModel, ModelError> {
-        let path = dir.join("model.json");
-        let json = std::fs::read_to_string(&path).map_err(|source| ModelError::Io { path: path.clone(), source })?;
-        let card = parse_card(&json, &path)?;
-        let net = HoldenNet(Network::load(&dir.join("holden"))?);
-        let reliability = if dir.join("reliability.json").exists() {
-            Some(ReliabilityNet(Network::load(&dir.join("reliability"))?))
-        } else {
-            None
-        };
-        HoldenModel::checked(card, net, reliability)
-    }
-
-    /// The model shipped inside the binary (trained on the shared motions; its card says how).
-    ///
-    /// # Errors
-    /// Never for a correctly built crate; the bytes are checked like a folder's.
-    pub fn embedded() -> Result<HoldenModel, ModelError> {
-        let card = parse_card(include_str!("../assets/holden/model.json"), Path::new("embedded/model.json"))?;
-        let net = HoldenNet(Network::from_static(
-            include_str!("../assets/holden/holden.json"),
-            &HOLDEN_WEIGHTS.0,
-            "embedded/holden",
-        )?);
-        let reliability = ReliabilityNet(Network::from_static(
-            include_str!("../assets/holden/reliability.json"),
-            &RELIABILITY_WEIGHTS.0,
-            "embedded/reliability",
-        )?);
-        HoldenModel::checked(card, net, Some(reliability))
-    }
-
-    fn checked(
+    pub(crate) fn checked(
         card: ModelCard,
         net: HoldenNet,
         reliability: Option<ReliabilityNet>,
@@ -441,19 +384,6 @@ impl HoldenModel {
             })
             .collect()
     }
-}
-
-fn parse_card(json: &str, path: &Path) -> Result<ModelCard, ModelError> {
-    let card: ModelCard =
-        serde_json::from_str(json).map_err(|e| ModelError::Json { path: path.to_owned(), message: e.to_string() })?;
-    if card.kind != KIND {
-        return Err(ModelError::Incompatible(format!(
-            "{}: a {:?} model, not a Holden baseline ({KIND:?})",
-            path.display(),
-            card.kind
-        )));
-    }
-    Ok(card)
 }
 
 /// How to train a baseline.

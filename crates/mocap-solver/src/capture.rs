@@ -14,9 +14,8 @@ use crate::baseline::HoldenModel;
 use crate::inference::ModelError;
 use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
-use mocap_core::{MarkerTake, Motion, Quat, Skeleton, Vec3, split_subject};
-use mocap_synth::markerset::Influence;
-use std::path::Path;
+use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
+use mocap_synth::markerset::{Influence, skin};
 
 /// Which solver a model is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -161,27 +160,6 @@ impl Model {
             SolverKind::MocapSolver => Model::MocapSolver(Box::new(MocapSolverModel::embedded()?)),
             SolverKind::Holden => Model::Holden(Box::new(HoldenModel::embedded()?)),
         })
-    }
-
-    /// Loads a model folder of either kind (its `model.json` says which).
-    ///
-    /// # Errors
-    /// If the folder does not hold a model.
-    pub fn load(dir: &Path) -> Result<Model, ModelError> {
-        let card = dir.join("model.json");
-        let json = std::fs::read_to_string(&card).map_err(|source| ModelError::Io { path: card.clone(), source })?;
-        let kind: serde_json::Value =
-            serde_json::from_str(&json).map_err(|e| ModelError::Json { path: card.clone(), message: e.to_string() })?;
-        match kind.get("kind").and_then(|k| k.as_str()) {
-            Some(crate::baseline::KIND) => Ok(Model::Holden(Box::new(HoldenModel::load(dir)?))),
-            Some(crate::solver::KIND) => Ok(Model::MocapSolver(Box::new(MocapSolverModel::load(dir)?))),
-            other => Err(ModelError::Incompatible(format!(
-                "{}: unknown model kind {other:?} (expected {:?} or {:?})",
-                card.display(),
-                crate::solver::KIND,
-                crate::baseline::KIND
-            ))),
-        }
     }
 
     /// Which solver this is.
@@ -366,11 +344,6 @@ fn clean_markers(
         }
     }
     CleanMarkers { take: clean, confidence }
-}
-
-/// One marker by linear blend skinning: `sum_k w_k (R_k offset_k + p_k)`.
-pub fn skin(influences: &[Influence], world: &[(Quat, Vec3)]) -> Vec3 {
-    influences.iter().map(|i| (world[i.joint].0 * i.offset + world[i.joint].1) * i.weight).sum()
 }
 
 #[cfg(test)]

@@ -29,9 +29,9 @@ use crate::normalise::{
 };
 use crate::registration::{ReferenceLayout, ReliabilityModel, marker_reliability};
 use mocap_core::{Quat, Vec3};
-use mocap_synth::shard::{NO_JOINT, ShardMeta, ShardReader, Split, TakeRecord};
+use mocap_synth::markerset::{Influence, skin_all};
+use mocap_synth::shard::{NO_JOINT, ShardMeta, Split, TakeRecord};
 use rayon::prelude::*;
-use std::path::Path;
 
 /// The takes of a folder of shards, with their shared metadata.
 pub struct TakeSet {
@@ -42,27 +42,6 @@ pub struct TakeSet {
 }
 
 impl TakeSet {
-    /// Reads every `*.mcshard` file of `dir` (sorted by name).
-    pub fn load_dir(dir: &Path) -> Result<TakeSet, String> {
-        let mut files: Vec<_> = std::fs::read_dir(dir)
-            .map_err(|e| format!("{}: {e}", dir.display()))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| p.extension().is_some_and(|x| x == "mcshard"))
-            .collect();
-        files.sort();
-        let mut meta = None;
-        let mut takes = Vec::new();
-        for file in &files {
-            let bytes = std::fs::File::open(file).map_err(|e| format!("{}: {e}", file.display()))?;
-            let shard =
-                ShardReader::read(std::io::BufReader::new(bytes)).map_err(|e| format!("{}: {e}", file.display()))?;
-            meta.get_or_insert(shard.meta);
-            takes.extend(shard.takes);
-        }
-        let meta = meta.ok_or_else(|| format!("{}: no .mcshard files", dir.display()))?;
-        Ok(TakeSet { meta, takes })
-    }
-
     /// The takes of one split.
     pub fn split(&self, split: Split) -> Vec<&TakeRecord> {
         self.takes.iter().filter(|t| t.split == split).collect()
@@ -126,40 +105,39 @@ pub fn rest_markers(meta: &ShardMeta, take: &TakeRecord) -> Vec<Vec3> {
     for (j, parent) in meta.joint_parents.iter().enumerate() {
         joints.push(parent.map_or(Vec3::ZERO, |p| joints[p] + take.skeleton_offsets[j]));
     }
+    skin_all(&take_configuration(take), &joints)
+}
+
+/// The take's marker configuration: each marker's influences, in the shard's slot order.
+pub fn take_configuration(take: &TakeRecord) -> Vec<Vec<Influence>> {
     (0..take.marker_joints.len())
         .map(|m| {
             (0..4)
                 .filter(|&k| take.marker_joints[m][k] != NO_JOINT)
-                .map(|k| {
-                    (joints[take.marker_joints[m][k] as usize] + take.marker_offsets[m][k]) * take.marker_weights[m][k]
+                .map(|k| Influence {
+                    joint: take.marker_joints[m][k] as usize,
+                    weight: take.marker_weights[m][k],
+                    offset: take.marker_offsets[m][k],
                 })
-                .sum()
+                .collect()
         })
         .collect()
 }
 
 /// The take's markers skinned from joint transforms (linear blend skinning with the take's
-/// marker configuration): `sum_k w_k (R_j(k) offset_k + p_j(k))`.
+/// marker configuration).
 ///
 /// # Shapes
 /// `rotations` and `positions`: frame-major, `frames * joints` global transforms; returns
 /// `frames * markers` positions.
 pub fn skin_markers(take: &TakeRecord, rotations: &[Quat], positions: &[Vec3], joints: usize) -> Vec<Vec3> {
     let frames = positions.len() / joints.max(1);
-    let mut out = Vec::with_capacity(frames * take.marker_joints.len());
+    let configuration = take_configuration(take);
+    let mut out = Vec::with_capacity(frames * configuration.len());
     for f in 0..frames {
         let (r, p) = (&rotations[f * joints..(f + 1) * joints], &positions[f * joints..(f + 1) * joints]);
-        for m in 0..take.marker_joints.len() {
-            out.push(
-                (0..4)
-                    .filter(|&k| take.marker_joints[m][k] != NO_JOINT)
-                    .map(|k| {
-                        let j = take.marker_joints[m][k] as usize;
-                        (r[j] * take.marker_offsets[m][k] + p[j]) * take.marker_weights[m][k]
-                    })
-                    .sum(),
-            );
-        }
+        let world: Vec<(Quat, Vec3)> = r.iter().copied().zip(p.iter().copied()).collect();
+        out.extend(skin_all(&configuration, &world));
     }
     out
 }

@@ -194,7 +194,7 @@ impl Solver for HoldenSolver<'_> {
                 let rotations = solved.global_rotations(&self.model.card.joint_parents);
                 for (r, p) in rotations.chunks(j).zip(solved.positions.chunks(j)) {
                     let world: Vec<(Quat, Vec3)> = r.iter().copied().zip(p.iter().copied()).collect();
-                    markers.extend(configuration.iter().map(|c| crate::capture::skin(c, &world)));
+                    markers.extend(configuration.iter().map(|c| mocap_synth::markerset::skin(c, &world)));
                 }
                 Ok(Solution { rotations, positions: solved.positions, markers: Some(markers) })
             }

@@ -8,14 +8,13 @@ and the standardisations (`<name>.json`).
 */
 
 use crate::data::{Examples, reliability_features};
-use crate::model::{ResidualMlp, ResidualMlpConfig, Standardiser, matrix, values};
+use crate::model::{ResidualMlp, Standardiser, matrix, values};
 use crate::registration::ReliabilityModel;
 use crate::training::Trained;
 use burn::prelude::*;
-use burn::store::{BurnpackStore, ModuleSnapshot};
 use burn::tensor::activation::sigmoid;
 use mocap_core::{Quat, Vec3};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// Bytes at an address aligned for any tensor element: burnpack reads f32 tensors in place,
 /// and `include_bytes!` alone only guarantees byte alignment (for the embedded models).
@@ -42,9 +41,9 @@ pub struct SavedNetwork {
 /// A trained network ready to run, on the flex CPU device.
 #[derive(Debug)]
 pub struct Network {
-    model: ResidualMlp,
-    saved: SavedNetwork,
-    device: Device,
+    pub(crate) model: ResidualMlp,
+    pub(crate) saved: SavedNetwork,
+    pub(crate) device: Device,
 }
 
 impl Network {
@@ -59,59 +58,6 @@ impl Network {
             targets: trained.targets,
         };
         Network { model: trained.model, saved, device: Device::flex() }
-    }
-
-    /// Saves `<path>.bpk` (weights) and `<path>.json` (size and standardisations).
-    ///
-    /// # Errors
-    /// If either file cannot be written.
-    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let json = serde_json::to_string(&self.saved).expect("a network's metadata serialises");
-        let json_path = path.with_extension("json");
-        std::fs::write(&json_path, json).map_err(|source| ModelError::Io { path: json_path.clone(), source })?;
-        let bpk = path.with_extension("bpk");
-        let mut store = BurnpackStore::from_file(&bpk).overwrite(true);
-        self.model.save_into(&mut store).map_err(|e| ModelError::Weights { path: bpk, message: e.to_string() })
-    }
-
-    /// Loads what [`Network::save`] wrote.
-    ///
-    /// # Errors
-    /// If a file is missing or does not hold a network.
-    pub fn load(path: &Path) -> Result<Network, ModelError> {
-        let json_path = path.with_extension("json");
-        let json =
-            std::fs::read_to_string(&json_path).map_err(|source| ModelError::Io { path: json_path.clone(), source })?;
-        let bpk = path.with_extension("bpk");
-        Network::from_parts(&json, BurnpackStore::from_file(&bpk), &json_path, &bpk)
-    }
-
-    /// Loads a network compiled into the binary (`include_bytes!` of the two files).
-    ///
-    /// # Errors
-    /// If the bytes do not hold a network; `name` says which in the message.
-    pub fn from_static(json: &str, weights: &'static [u8], name: &str) -> Result<Network, ModelError> {
-        let path = Path::new(name);
-        Network::from_parts(
-            json,
-            BurnpackStore::from_static(weights),
-            &path.with_extension("json"),
-            &path.with_extension("bpk"),
-        )
-    }
-
-    fn from_parts(json: &str, mut store: BurnpackStore, json_path: &Path, bpk: &Path) -> Result<Network, ModelError> {
-        let saved: SavedNetwork = serde_json::from_str(json)
-            .map_err(|e| ModelError::Json { path: json_path.to_owned(), message: e.to_string() })?;
-        let device = Device::flex();
-        let mut model = ResidualMlpConfig::new(saved.input, saved.output)
-            .with_hidden(saved.hidden)
-            .with_blocks(saved.blocks)
-            .init(&device);
-        model
-            .load_from(&mut store)
-            .map_err(|e| ModelError::Weights { path: bpk.to_owned(), message: e.to_string() })?;
-        Ok(Network { model, saved, device })
     }
 
     /// Input features per row.

@@ -30,7 +30,7 @@ per joint), where every block is a plain skew matrix ([`crate::normal_equations`
 use crate::normal_equations::{BlockPattern, BlockSystem, Coupling};
 use crate::pose_prior::PosePrior;
 use glam::{DMat3, DVec3, Mat3, Quat, Vec3};
-use mocap_synth::markerset::Influence;
+use mocap_synth::markerset::{Influence, skin};
 use nalgebra::{DMatrix, DVector};
 
 /// How the per-frame fit runs.
@@ -317,9 +317,7 @@ pub fn calibrate_body(
                 let mut blocks: Vec<(usize, Mat3)> = Vec::with_capacity(24);
                 for (i, influences) in body.configuration.iter().enumerate() {
                     let (seen, observed) = (valid[f * m + i], markers[f * m + i]);
-                    if !seen
-                        || crate::capture::skin(influences, &world).distance(observed) > settings.calibration_cutoff
-                    {
+                    if !seen || skin(influences, &world).distance(observed) > settings.calibration_cutoff {
                         continue;
                     }
                     blocks.clear();
@@ -477,7 +475,7 @@ fn refine_frame(
         residuals.clear();
         for (i, influences) in body.configuration.iter().enumerate() {
             if valid[i] {
-                let r = crate::capture::skin(influences, &world) - observed[i];
+                let r = skin(influences, &world) - observed[i];
                 residuals.push((i, r, r.length()));
             }
         }
@@ -592,7 +590,7 @@ mod tests {
         let truth = [Quat::from_rotation_x(0.3), Quat::from_rotation_y(0.5), Quat::from_rotation_z(-0.4)];
         let truth_root = Vec3::new(0.1, 0.2, 0.9);
         let world = body.world(&truth, truth_root);
-        let mut observed: Vec<Vec3> = configuration.iter().map(|c| crate::capture::skin(c, &world)).collect();
+        let mut observed: Vec<Vec3> = configuration.iter().map(|c| skin(c, &world)).collect();
         // A mislabelled marker, far away: ignored.
         observed[8] += Vec3::new(0.5, 0.0, 0.0);
         let valid = vec![true; 9];
@@ -619,7 +617,7 @@ mod tests {
                 Quat::from_euler(glam::EulerRot::XYZ, (0.9 * t).cos(), (1.7 * t).sin() * 0.6, 0.1),
             ];
             let world = body.world(&pose, Vec3::Z);
-            markers.extend(body.configuration.iter().map(|c| crate::capture::skin(c, &world)));
+            markers.extend(body.configuration.iter().map(|c| skin(c, &world)));
             local.extend(pose);
         }
         (local, markers)
@@ -693,7 +691,7 @@ mod tests {
             for f in 0..frames {
                 let world = fitted.world(&local[f * 3..(f + 1) * 3], root[f]);
                 for i in 0..9 {
-                    sum += crate::capture::skin(&c[i], &world).distance(markers[f * 9 + i]);
+                    sum += skin(&c[i], &world).distance(markers[f * 9 + i]);
                 }
             }
             sum / (frames * 9) as f32
@@ -727,7 +725,7 @@ mod tests {
         let truth = vec![Quat::IDENTITY, Quat::from_rotation_x(0.1), Quat::from_rotation_x(0.3)];
         let world = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None }
             .world(&truth, Vec3::ZERO);
-        let observed: Vec<Vec3> = configuration.iter().map(|c| crate::capture::skin(c, &world)).collect();
+        let observed: Vec<Vec3> = configuration.iter().map(|c| skin(c, &world)).collect();
         let valid: Vec<bool> = (0..9).map(|i| i < 6).collect();
         let tight = 0.02f32;
         let joint = |angle: f32| crate::pose_prior::JointPrior {
