@@ -13,20 +13,22 @@ output back to global coordinates, optionally smooths it over time (Savitzky-Gol
 orthogonalises the rotation matrices (SVD) before taking local rotations.
 */
 
+use crate::capture::{SolveOptions, SolverKind};
 use crate::data::{
     Examples, TakeSet, clean_takes, holden_examples, holden_features, reliability_examples, rest_markers,
 };
 use crate::inference::{
     HoldenNet, ModelError, Network, ReliabilityNet, ReliabilityScore, local_rotations, orthogonalise, score_reliability,
 };
+use crate::interface::{Animation, Solution, Solver};
 use crate::normalise::{
     Normalisation, RegistrationInputs, RegistrationStrategy, clean_windows, normaliser, window_spans,
 };
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::smoothing::SavitzkyGolay;
-use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train};
+use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train, train_reliability};
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
-use mocap_synth::markerset::{Influence, MarkerSet};
+use mocap_synth::markerset::{Influence, MarkerSet, skin};
 use mocap_synth::shard::{Split, TakeRecord};
 use std::collections::VecDeque;
 use std::ops::Range;
@@ -76,7 +78,7 @@ impl ModelCard {
 }
 
 /// A trained Holden baseline.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct HoldenModel {
     /// Names, layout, normalisation.
     pub card: ModelCard,
@@ -84,6 +86,35 @@ pub struct HoldenModel {
     pub net: HoldenNet,
     /// F_MR (for R2).
     pub reliability: Option<ReliabilityNet>,
+    /// How it solves through [`Solver`] (the card's smoothing and the mean configuration
+    /// unless changed).
+    pub solving: HoldenSolving,
+}
+
+/// Which marker configuration the Holden baseline is given.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Configuration {
+    /// The take's true configuration (an oracle: a user does not have it).
+    True,
+    /// The training set's mean configuration (what `mocap solve --solver holden` has).
+    Mean,
+}
+
+/// The Holden baseline's choices when it solves through [`Solver`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HoldenSolving {
+    /// Temporal smoothing of its output.
+    pub smoothing: Option<SavitzkyGolay>,
+    /// The marker configuration it is given for synthetic takes (a capture's is never
+    /// known: captures always get the mean).
+    pub configuration: Configuration,
+}
+
+impl HoldenSolving {
+    /// The card's smoothing and the mean configuration: what a user's solve has.
+    pub fn of(card: &ModelCard) -> HoldenSolving {
+        HoldenSolving { smoothing: card.smoothing, configuration: Configuration::Mean }
+    }
 }
 
 /// A solved take, frame-major (`frame * joints + joint`), in global coordinates.
@@ -143,7 +174,8 @@ impl HoldenModel {
         {
             return bad("the reliability network does not fit the marker set".into());
         }
-        Ok(HoldenModel { card, net, reliability })
+        let solving = HoldenSolving::of(&card);
+        Ok(HoldenModel { card, net, reliability, solving })
     }
 
     /// Solves a take: `markers` and `valid` frame-major over the model's markers, `rest` the
@@ -502,11 +534,8 @@ pub fn train_holden(
     let reliability = if recipe.normalisation.registration == RegistrationStrategy::Reliable {
         progress(Stage::Reliability, None);
         let examples = reliability_examples(set, &takes, &cleaned, recipe.stride);
-        let trained = train(&examples, Loss::BinaryCrossEntropy, &recipe.reliability, &mut |p| {
-            progress(Stage::Reliability, Some(p))
-        });
-        let report = trained.report.clone();
-        let net = ReliabilityNet(Network::new(trained, recipe.reliability.hidden, recipe.reliability.blocks));
+        let (net, report) =
+            train_reliability(&examples, &recipe.reliability, &mut |p| progress(Stage::Reliability, Some(p)));
         let score = validate_reliability(set, &net, &examples, recipe);
         Some((net, report, score))
     } else {
@@ -553,5 +582,79 @@ pub fn train_holden(
             "report": &report,
         }),
     };
-    Ok((HoldenModel { card, net, reliability: reliability.map(|(r, _, _)| r) }, report))
+    let solving = HoldenSolving::of(&card);
+    Ok((HoldenModel { card, net, reliability: reliability.map(|(r, _, _)| r), solving }, report))
+}
+
+impl Solver for HoldenModel {
+    fn kind(&self) -> SolverKind {
+        SolverKind::Holden
+    }
+
+    fn marker_names(&self) -> &[String] {
+        &self.card.marker_names
+    }
+
+    fn joint_names(&self) -> &[String] {
+        &self.card.joint_names
+    }
+
+    fn reference_markers(&self) -> &[usize] {
+        &self.card.reference_markers
+    }
+
+    fn frame_rate(&self) -> f32 {
+        self.card.frame_rate
+    }
+
+    /// With the mean configuration; smoothed by [`HoldenSolving::smoothing`] unless
+    /// `options` turn smoothing off.
+    fn solve_animation(
+        &self,
+        markers: Vec<Vec3>,
+        valid: Vec<bool>,
+        options: &SolveOptions,
+    ) -> Result<Animation, ModelError> {
+        let smoothing = if options.smoothing { self.solving.smoothing } else { None };
+        let solved = self.solve_markers(&markers, &valid, smoothing)?;
+        drop((markers, valid));
+        Ok(self.animation(solved))
+    }
+
+    fn solve_synthetic(
+        &self,
+        set: &TakeSet,
+        take: &TakeRecord,
+        raw: &[Vec3],
+        valid: &[bool],
+    ) -> Result<Solution, ModelError> {
+        let smoothing = self.solving.smoothing;
+        match self.solving.configuration {
+            Configuration::True => {
+                let solved = self.solve_take(set, take, raw, valid, smoothing)?;
+                let rotations = solved.global_rotations(&self.card.joint_parents);
+                Ok(Solution { rotations, positions: solved.positions, markers: None })
+            }
+            Configuration::Mean => {
+                let rest: Vec<Vec3> = self.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
+                let solved = self.solve(raw, valid, &rest, smoothing)?;
+                let configuration = self.assumed_configuration();
+                let j = solved.joints;
+                let mut markers = Vec::with_capacity(raw.len());
+                let rotations = solved.global_rotations(&self.card.joint_parents);
+                for (r, p) in rotations.chunks(j).zip(solved.positions.chunks(j)) {
+                    let world: Vec<(Quat, Vec3)> = r.iter().copied().zip(p.iter().copied()).collect();
+                    markers.extend(configuration.iter().map(|c| skin(c, &world)));
+                }
+                Ok(Solution { rotations, positions: solved.positions, markers: Some(markers) })
+            }
+        }
+    }
+
+    fn inputs(&self) -> &'static str {
+        match self.solving.configuration {
+            Configuration::True => "raw markers + the take's true marker configuration",
+            Configuration::Mean => "raw markers + the training set's mean marker configuration",
+        }
+    }
 }

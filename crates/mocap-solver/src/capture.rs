@@ -12,6 +12,7 @@ every frame of the capture at its own rate.
 
 use crate::baseline::HoldenModel;
 use crate::inference::ModelError;
+pub use crate::interface::Solver;
 use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
@@ -162,36 +163,32 @@ impl Model {
         })
     }
 
+    /// The model as the one solver interface.
+    pub fn solver(&self) -> &dyn Solver {
+        match self {
+            Model::MocapSolver(m) => m.as_ref(),
+            Model::Holden(h) => h.as_ref(),
+        }
+    }
+
     /// Which solver this is.
     pub fn kind(&self) -> SolverKind {
-        match self {
-            Model::MocapSolver(_) => SolverKind::MocapSolver,
-            Model::Holden(_) => SolverKind::Holden,
-        }
+        self.solver().kind()
     }
 
     /// The model's marker names, in its order.
     pub fn marker_names(&self) -> &[String] {
-        match self {
-            Model::MocapSolver(m) => &m.card.marker_names,
-            Model::Holden(m) => &m.card.marker_names,
-        }
+        self.solver().marker_names()
     }
 
     /// The model's joint names, in its order.
     pub fn joint_names(&self) -> &[String] {
-        match self {
-            Model::MocapSolver(m) => &m.card.joint_names,
-            Model::Holden(m) => &m.card.joint_names,
-        }
+        self.solver().joint_names()
     }
 
     /// The frame rate the model solves at.
     pub fn frame_rate(&self) -> f64 {
-        f64::from(match self {
-            Model::MocapSolver(m) => m.card.frame_rate,
-            Model::Holden(m) => m.card.frame_rate,
-        })
+        f64::from(self.solver().frame_rate())
     }
 
     /// Solves a labelled capture (see the module documentation).
@@ -203,10 +200,7 @@ impl Model {
         let names = self.marker_names();
         let labels = match_labels(names, &take.labels);
         let m = names.len();
-        let references = match self {
-            Model::MocapSolver(s) => &s.card.reference_markers,
-            Model::Holden(h) => &h.card.reference_markers,
-        };
+        let references = self.solver().reference_markers();
         if labels.matched.len() * 2 < m || references.iter().all(|&r| labels.columns[r].is_none()) {
             return Err(ModelError::Incompatible(format!(
                 "the capture has {} of the model's {m} markers (missing: {}); its labels are: {}",
@@ -227,20 +221,7 @@ impl Model {
             if resample { std::borrow::Cow::Owned(take.resampled(rate)) } else { std::borrow::Cow::Borrowed(take) };
         let (markers, valid) = gather(&at_rate, &labels.columns);
         drop(at_rate);
-        let (skeleton, motion, configuration) = match self {
-            // The markers go before the motion is built: an hour of each is 100 MB.
-            Model::MocapSolver(s) => {
-                let poses = s.solve_poses(&markers, &valid)?;
-                drop((markers, valid));
-                s.animation(poses)
-            }
-            Model::Holden(h) => {
-                let smoothing = if options.smoothing { h.card.smoothing } else { None };
-                let solved = h.solve_markers(&markers, &valid, smoothing)?;
-                drop((markers, valid));
-                h.animation(solved)
-            }
-        };
+        let (skeleton, motion, configuration) = self.solver().solve_animation(markers, valid, options)?;
         let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
         fit_frame_count(&mut motion, take.frames);
         Ok(SolvedCapture {

@@ -1,7 +1,7 @@
 /*!
 The evaluation harness: every accuracy figure this project reports comes from here.
 
-A [`Solver`] (the Holden baseline today; MoCap-Solver's network next) solves held-out
+A [`Solver`] (MoCap-Solver or the Holden baseline) solves held-out
 synthetic takes whose raw markers are made afresh from their clean markers by one seeded
 corruption, so every solver sees exactly the same input. Predictions are compared with the
 takes' ground truth by the metrics of [`crate::metrics`], pooled over all frames
@@ -20,17 +20,18 @@ Fig. 10 (reference markers clean) and 11a (reference markers shifted); the norma
 baseline per O x R strategy pair (Table 4).
 */
 
-use crate::baseline::{HoldenModel, HoldenTraining, Stage, train_holden};
+pub use crate::baseline::{Configuration, HoldenSolving};
+use crate::baseline::{HoldenTraining, Stage, train_holden};
 use crate::data::{TakeSet, global_joints, skin_markers};
-use crate::inference::ModelError;
+use crate::inference::{ModelError, ReliabilityNet};
+pub use crate::interface::{Solution, Solver};
 use crate::metrics::{artefact_share, bone_length_std_mm, jitter, joe_deg, jpe_mm, mpe_mm};
 use crate::normalise::{Normalisation, RegistrationStrategy};
 use crate::outliers::OutlierStrategy;
 use crate::refine::Refinement;
-use crate::smoothing::SavitzkyGolay;
-use crate::solver::{MocapSolverModel, SolverStage, SolverTraining, TRAINING_WINDOW, train_mocap_solver};
+use crate::solver::{SolverStage, SolverTraining, TRAINING_WINDOW, train_mocap_solver_with};
 use crate::training::Progress;
-use mocap_core::{Quat, Vec3};
+use mocap_core::Vec3;
 use mocap_synth::corruption::{CleanMarkers, CorruptionConfig, Corruptor, neighbours_from_rest};
 use mocap_synth::shard::{Split, TakeRecord};
 use rand::SeedableRng;
@@ -130,99 +131,6 @@ impl Sweep {
             Sweep::Intensity => "sigma_i (shift intensity, m)",
             Sweep::ReferenceShift => "sigma_s of the reference markers",
         }
-    }
-}
-
-/// What a solver gives for a take: global joint transforms per frame (frame-major) and,
-/// when it estimates its own marker configuration, the clean markers it predicts.
-#[derive(Clone, Debug)]
-pub struct Solution {
-    /// Global joint rotations.
-    pub rotations: Vec<Quat>,
-    /// Global joint positions, metres.
-    pub positions: Vec<Vec3>,
-    /// The solver's clean markers (`None`: skinned from the joints with the take's own
-    /// configuration).
-    pub markers: Option<Vec<Vec3>>,
-}
-
-/// Something that solves a take into global joint transforms and markers.
-pub trait Solver: Sync {
-    /// Solves the raw markers of a take.
-    ///
-    /// # Errors
-    /// If the take does not fit the solver.
-    fn solve(&self, set: &TakeSet, take: &TakeRecord, raw: &[Vec3], valid: &[bool]) -> Result<Solution, ModelError>;
-
-    /// What the solver received besides the raw markers, for reports.
-    fn inputs(&self) -> &'static str;
-}
-
-/// Which marker configuration the Holden baseline is given.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
-pub enum Configuration {
-    /// The take's true configuration (an oracle: a user does not have it).
-    True,
-    /// The training set's mean configuration (what `mocap solve --solver holden` has).
-    Mean,
-}
-
-/// The Holden baseline with its smoothing choice.
-pub struct HoldenSolver<'a> {
-    /// The model.
-    pub model: &'a HoldenModel,
-    /// Temporal smoothing of its output.
-    pub smoothing: Option<SavitzkyGolay>,
-    /// The marker configuration it is given.
-    pub configuration: Configuration,
-}
-
-impl Solver for HoldenSolver<'_> {
-    fn solve(&self, set: &TakeSet, take: &TakeRecord, raw: &[Vec3], valid: &[bool]) -> Result<Solution, ModelError> {
-        match self.configuration {
-            Configuration::True => {
-                let solved = self.model.solve_take(set, take, raw, valid, self.smoothing)?;
-                let rotations = solved.global_rotations(&self.model.card.joint_parents);
-                Ok(Solution { rotations, positions: solved.positions, markers: None })
-            }
-            Configuration::Mean => {
-                let rest: Vec<Vec3> = self.model.card.rest_markers.iter().map(|&p| Vec3::from_array(p)).collect();
-                let solved = self.model.solve(raw, valid, &rest, self.smoothing)?;
-                let configuration = self.model.assumed_configuration();
-                let j = solved.joints;
-                let mut markers = Vec::with_capacity(raw.len());
-                let rotations = solved.global_rotations(&self.model.card.joint_parents);
-                for (r, p) in rotations.chunks(j).zip(solved.positions.chunks(j)) {
-                    let world: Vec<(Quat, Vec3)> = r.iter().copied().zip(p.iter().copied()).collect();
-                    markers.extend(configuration.iter().map(|c| mocap_synth::markerset::skin(c, &world)));
-                }
-                Ok(Solution { rotations, positions: solved.positions, markers: Some(markers) })
-            }
-        }
-    }
-
-    fn inputs(&self) -> &'static str {
-        match self.configuration {
-            Configuration::True => "raw markers + the take's true marker configuration",
-            Configuration::Mean => "raw markers + the training set's mean marker configuration",
-        }
-    }
-}
-
-/// MoCap-Solver: raw markers only.
-pub struct MocapSolverSolver<'a> {
-    /// The model.
-    pub model: &'a MocapSolverModel,
-}
-
-impl Solver for MocapSolverSolver<'_> {
-    fn solve(&self, _: &TakeSet, _: &TakeRecord, raw: &[Vec3], valid: &[bool]) -> Result<Solution, ModelError> {
-        let solved = self.model.solve_frames(raw, valid)?;
-        Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: Some(solved.markers) })
-    }
-
-    fn inputs(&self) -> &'static str {
-        "raw markers only"
     }
 }
 
@@ -328,7 +236,7 @@ pub fn evaluate(
         .par_iter()
         .map(|take| {
             let (raw, valid) = corrupt_take(set, take, settings)?;
-            let Solution { rotations, positions, markers } = solver.solve(set, take, &raw, &valid)?;
+            let Solution { rotations, positions, markers } = solver.solve_synthetic(set, take, &raw, &valid)?;
             let frames = take.frames();
             let (mut gt_r, mut gt_p) = (Vec::with_capacity(frames * j), Vec::with_capacity(frames * j));
             for f in 0..frames {
@@ -466,8 +374,9 @@ pub fn grid(
             let code = normalisation.code();
             let recipe = HoldenTraining { normalisation, ..settings.recipe.clone() };
             let (model, report) = train_holden(&subset, &recipe, &mut |stage, p| progress(&code, stage, p))?;
-            let solver = HoldenSolver { model: &model, smoothing: None, configuration: Configuration::True };
-            let metrics = evaluate(&solver, set, test, &settings.eval, &|_| {})?;
+            let mut model = model;
+            model.solving = HoldenSolving { smoothing: None, configuration: Configuration::True };
+            let metrics = evaluate(&model, set, test, &settings.eval, &|_| {})?;
             let train_seconds = report.preparation_seconds
                 + report.network.seconds
                 + report.reliability.as_ref().map_or(0.0, |r| r.seconds);
@@ -510,7 +419,7 @@ pub struct AblationSettings {
 /// the paper's window sizes (Table 2: 16, 32, 64, 128), without the encoders (Table 3), and
 /// on the shipped recipe's window, the steps beyond the paper turned off one at a time
 /// (the per-frame fit and calibration; per-take aggregation). F_MR is trained
-/// once and shared. `progress` gets the row's name, the stage and its progress.
+/// once and handed to every other variant. `progress` gets the row's name, the stage and its progress.
 ///
 /// # Errors
 /// If a row cannot be trained or evaluated.
@@ -529,26 +438,20 @@ pub fn ablations(
         ("without encoders (direct), window 64", 64, true),
     ];
     let mut rows = Vec::new();
-    let shared = scratch.join("reliability");
+    // F_MR of the first variant, handed to the others.
+    let mut shared: Option<ReliabilityNet> = None;
     for (k, (name, window, direct)) in variants.into_iter().enumerate() {
         let dir = scratch.join(format!("variant{k}"));
-        std::fs::create_dir_all(&dir).map_err(|source| ModelError::Io { path: dir.clone(), source })?;
-        for ext in ["json", "bpk"] {
-            let from = shared.with_extension(ext);
-            if from.exists() {
-                let to = dir.join("reliability").with_extension(ext);
-                std::fs::copy(&from, &to).map_err(|source| ModelError::Io { path: to, source })?;
-            }
-        }
         let mut recipe = settings.recipe.clone();
         recipe.normalisation.window = window;
         recipe.direct = direct;
-        let (mut model, report) = train_mocap_solver(set, &recipe, Some(&dir), &mut |s, p| progress(name, s, p))?;
-        if !shared.with_extension("json").exists() {
-            model.reliability.0.save(&shared)?;
+        let (mut model, report) =
+            train_mocap_solver_with(set, &recipe, Some(&dir), shared.clone(), &mut |s, p| progress(name, s, p))?;
+        if shared.is_none() {
+            shared = Some(model.reliability.clone());
         }
         let train_seconds = report.preparation_seconds + report.stages.iter().map(|s| s.run.seconds).sum::<f32>();
-        let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
+        let metrics = evaluate(&model, set, test, &settings.eval, &|_| {})?;
         rows.push(AblationRow {
             name: name.into(),
             window,
@@ -567,7 +470,7 @@ pub fn ablations(
             ] {
                 model.card.aggregate = aggregate;
                 model.card.refinement = refinement;
-                let metrics = evaluate(&MocapSolverSolver { model: &model }, set, test, &settings.eval, &|_| {})?;
+                let metrics = evaluate(&model, set, test, &settings.eval, &|_| {})?;
                 rows.push(AblationRow {
                     name: format!("window {window}, {what}"),
                     window,

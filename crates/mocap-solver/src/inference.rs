@@ -39,7 +39,7 @@ pub struct SavedNetwork {
 }
 
 /// A trained network ready to run, on the flex CPU device.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct Network {
     pub(crate) model: ResidualMlp,
     pub(crate) saved: SavedNetwork,
@@ -94,7 +94,7 @@ impl Network {
 }
 
 /// F_MR: the reliability of each reference marker from one frame of raw markers.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct ReliabilityNet(pub Network);
 
 impl ReliabilityModel for ReliabilityNet {
@@ -237,5 +237,5 @@ pub fn local_rotations(global: &[Quat], parents: &[Option<usize>]) -> Vec<Quat> 
 }
 
 /// The Holden baseline's per-frame network ([`crate::baseline`] runs it).
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub struct HoldenNet(pub Network);

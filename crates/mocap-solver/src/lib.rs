@@ -29,6 +29,7 @@ pub mod data;
 pub mod encoders;
 pub mod eval;
 pub mod inference;
+pub mod interface;
 pub mod io;
 pub mod kinematics;
 pub mod metrics;

@@ -8,14 +8,13 @@ It is far too weak to move anything the markers see; it decides what they do not
 fit otherwise left to the networks' poses alone: how a forearm's turn splits between elbow and
 wrist when the forearm carries no marker (the right one in `cmu41`), and, during the take's
 calibration, which way each segment's frame drifts against its markers (a turn no marker can
-see; see `bench/runs/2026-12-21-joe.md`). On the validation split (protocol ours, two polish
-iterations) it took JPE from 11.86 to 11.27 mm and JOE from 8.80 to 8.00 degrees at the shipped
-weight ([`crate::refine::Refinement::pose_prior`]); 11.34 and 8.04 with the shipped one.
+see; see `bench/runs/2026-12-21-joe.md`). Its weight is
+[`crate::refine::Refinement::pose_prior`].
 
 One Gaussian per joint, not per limb: the joint distribution of each limb's rotations (hip to
 toe, collar to hand, spine, neck and head; the precision coupling every pair of a limb's joints)
-split the turns a little better, test JOE 7.27 to 7.19 degrees, for 3.7% more instructions per
-solve, and was not kept (`bench/runs/2026-12-21-speed.md`).
+split the turns a little better for more instructions per solve, and was not kept
+(`bench/runs/2026-12-21-speed.md`).
 */
 
 use glam::{DMat3, DQuat, DVec4, Quat};
@@ -40,8 +39,7 @@ pub struct JointPrior {
 }
 
 /// Added to every variance, degrees: a joint the training motions never turn about some axis
-/// (a finger joint, a locked foot) still may, a little. Chosen on the validation split (0.5
-/// against 1 and 2 degrees: JPE 11.27, 11.31, 11.40 mm).
+/// (a finger joint, a locked foot) still may, a little. Chosen on the validation split.
 const SPREAD_FLOOR_DEG: f64 = 0.5;
 
 impl PosePrior {

@@ -14,9 +14,8 @@ offsets with the fitted poses held ([`calibrate_body`]) correct bone lengths and
 placements the networks got only roughly right. Then every frame is fitted to the calibrated
 body, starting again from the network's pose, then once more with a few iterations pulled
 towards that fit. Starting the whole take's fit afresh, rather than carrying each frame
-through every round, keeps it closer to the network where markers say little (joint
-orientation error 8.1 degrees against 8.5 on the test split, at the same position error),
-and an hour-long take pays for the rounds on its sample only.
+through every round, keeps it closer to the network where markers say little, and an
+hour-long take pays for the rounds on its sample only.
 
 The unknowns of a frame are a small rotation `w_a` of every joint in its own frame
 (`local_a <- local_a * exp(w_a)`) and a translation of the root. Rotating joint `a` by
@@ -44,11 +43,7 @@ pub struct Refinement {
     /// The same pull in the calibration rounds. Stronger there than in the final fit: the
     /// rounds' poses set which way each segment's frame drifts, and the network's poses hold
     /// it better than the markers alone, while the final fit gains from following the
-    /// markers more closely. Validation, shipped model: 3e-3 in both, JPE 11.28 mm and JOE
-    /// 7.84 deg; 1e-3 in both, 11.09 and 7.73; 3e-3 here and 6e-4 in the final fit, 11.03
-    /// and 7.56 (1e-2 here: 11.42 and 7.60; 3e-4 in the final fit: 11.08 and 7.55). With the
-    /// retrained model, 5e-3 here: validation 10.84 / 7.36 -> 10.87 / 7.31, test JOE 7.07 ->
-    /// 7.00, and the real HDM05 take 16.3 -> 16.2 mm (8e-3: test JPE 10.51, JOE 6.95).
+    /// markers more closely. Chosen on the validation split.
     #[serde(default = "Refinement::default_calibration_prior")]
     pub calibration_prior: f32,
     /// Residuals up to this (or the frame's median residual, if larger) count fully;
@@ -65,23 +60,19 @@ pub struct Refinement {
     #[serde(default = "Refinement::default_calibration_cutoff")]
     pub calibration_cutoff: f32,
     /// Gauss-Newton iterations of a second fit of the whole take to the calibrated body,
-    /// pulled towards the first fit's poses rather than the network's (0: none). One: with
-    /// the pose prior, a second bought 0.07 mm and 0.04 degrees on the validation split for
-    /// 4.6% of a solve's instructions, which the speed target could not spare.
+    /// pulled towards the first fit's poses rather than the network's (0: none). One: a
+    /// second gains too little for what it costs.
     #[serde(default = "Refinement::default_polish_iterations")]
     pub polish_iterations: usize,
     /// At most this many frames, evenly spread, are the take's sample that [`fit_take`]
     /// calibrates on: a thousand poses pin a body down, and an hour-long take costs no more
     /// to calibrate than a minute-long one. Twelve rounds on a thousand frames cost less than
-    /// three on three thousand and did better (test JPE 10.8 mm against 11.7, validation
-    /// 12.1 against 13.1; twenty rounds: 10.6 and 12.0).
+    /// three on three thousand and do better.
     #[serde(default = "Refinement::default_calibration_frames")]
     pub calibration_frames: usize,
     /// Weight of the model's [`crate::pose_prior::PosePrior`] (squared metres of marker
     /// error per unit of squared Mahalanobis distance; no effect on a model without one).
-    /// Chosen on the validation split: 1e-5 against 5e-6 and 2e-5 (JPE 11.31, 11.36, 11.39
-    /// mm, none 11.86; a 1-degree floor, two polish iterations); 1e-4 and more drag poses
-    /// towards the mean.
+    /// Chosen on the validation split; 1e-4 and more drag poses towards the mean.
     #[serde(default = "Refinement::default_pose_prior")]
     pub pose_prior: f32,
 }
@@ -280,7 +271,7 @@ const CALIBRATION_RUN: usize = 250;
 ///
 /// Every offset is calibrated as a free vector. The synthetic bodies keep a one-child bone
 /// along the rig's direction exactly, but holding the calibration to that direction made
-/// validation JPE worse (11.48 to 11.98 mm) for no JOE (8.72 to 8.70 degrees).
+/// the validation split's joint positions worse for no better orientations.
 pub fn calibrate_body(
     body: &Body,
     local: &[Quat],

@@ -5,6 +5,7 @@ inputs standardised with statistics of the training set.
 */
 
 use crate::data::Examples;
+use crate::inference::{Network, ReliabilityNet};
 use crate::model::{ResidualMlp, ResidualMlpConfig, Standardiser, matrix, values};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -184,4 +185,20 @@ pub fn train(train: &Examples, kind: Loss, config: &TrainingConfig, progress: &m
     report.steps = steps_done;
     report.step_ms = 1000.0 * report.seconds / steps_done.max(1) as f32;
     Trained { model: model.valid(), inputs, targets, report }
+}
+
+/// Trains F_MR, the marker-reliability network both solvers register with, on its examples
+/// ([`crate::data::reliability_examples`]): binary cross-entropy, the run's size from
+/// `config`.
+///
+/// # Panics
+/// If `examples` is empty.
+pub fn train_reliability(
+    examples: &Examples,
+    config: &TrainingConfig,
+    progress: &mut dyn FnMut(Progress),
+) -> (ReliabilityNet, TrainReport) {
+    let trained = train(examples, Loss::BinaryCrossEntropy, config, progress);
+    let report = trained.report.clone();
+    (ReliabilityNet(Network::new(trained, config.hidden, config.blocks)), report)
 }

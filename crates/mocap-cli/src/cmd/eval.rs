@@ -10,8 +10,8 @@ use mocap_solver::capture::Model;
 use mocap_solver::data::TakeSet;
 use mocap_solver::eval::{AblationSettings, ablations};
 use mocap_solver::eval::{
-    Configuration, EvalSettings, GridCell, GridSettings, HoldenSolver, Metrics, MocapSolverSolver, Protocol, Row,
-    Solver, Sweep, evaluate, grid, test_takes,
+    Configuration, EvalSettings, GridCell, GridSettings, HoldenSolving, Metrics, Protocol, Row, Solver, Sweep,
+    evaluate, grid, test_takes,
 };
 use mocap_solver::smoothing::SavitzkyGolay;
 use mocap_solver::solver::{MocapSolverModel, SolverTraining};
@@ -155,13 +155,13 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     let mut solvers: Vec<(String, Box<dyn Solver + '_>)> = Vec::new();
     for (name, model) in &models {
         match model {
-            Model::MocapSolver(m) => solvers.push((name.clone(), Box::new(MocapSolverSolver { model: m }))),
+            Model::MocapSolver(m) => solvers.push((name.clone(), Box::new(m.as_ref()))),
             Model::Holden(h) => {
                 let smoothing = if args.no_smoothing { None } else { h.card.smoothing };
                 for (configuration, what) in
                     [(Configuration::True, "true config"), (Configuration::Mean, "mean config")]
                 {
-                    let solver = HoldenSolver { model: h, smoothing, configuration };
+                    let solver = HoldenModel { solving: HoldenSolving { smoothing, configuration }, ..(**h).clone() };
                     solvers.push((format!("{name}, {what}"), Box::new(solver)));
                 }
             }

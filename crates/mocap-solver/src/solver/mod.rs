@@ -52,5 +52,5 @@ pub mod windows;
 pub use card::{KIND, MocapSolverModel, Networks, PART_WEIGHTS, SolverCard, Standardisers};
 pub use recipe::{SolverStage, SolverTraining, SolverTrainingReport, StageReport, TRAINING_WINDOW};
 pub use solve::{SolvedFrames, SolvedPoses};
-pub use training::train_mocap_solver;
+pub use training::{train_mocap_solver, train_mocap_solver_with};
 pub use windows::{Windows, skin_layout};

@@ -53,8 +53,7 @@ impl Default for SolverTraining {
             sizes: NetworkSizes::new(),
             reliability: TrainingConfig::new().with_hidden(256).with_blocks(2).with_steps(4000).with_log_every(100),
             // 100 minutes of networks, about 102 in all on 1,000 takes: the 2-hour budget with
-            // room for a busier machine. Against 60 minutes, test JOE 7.15 -> 7.07 degrees and
-            // JPE 10.40 -> 10.38 mm (bench/runs/2026-12-21-refinement.md).
+            // room for a busier machine.
             skeleton: run(3000, 128, 1e-3, 100.0),
             config: run(3000, 128, 1e-3, 400.0),
             motion: run(20_000, 64, 1e-3, 2000.0),

@@ -4,7 +4,10 @@
 use super::card::MocapSolverModel;
 use super::decoder::{Decoder, INPUT_BOUND};
 use super::windows::{CHUNK_WINDOWS, clean_whole_take, pass_spans, window_input};
+use crate::capture::{SolveOptions, SolverKind};
+use crate::data::TakeSet;
 use crate::inference::ModelError;
+use crate::interface::{Animation, Solution, Solver};
 use crate::model::values;
 use crate::normalise::{RegistrationInputs, WindowSpan, normaliser};
 use crate::refine::{Body, fit_take};
@@ -12,6 +15,7 @@ use crate::registration::{ReliabilityModel, RigidTransform};
 use burn::prelude::*;
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, skin};
+use mocap_synth::shard::TakeRecord;
 use rayon::prelude::*;
 
 /// A take's poses as solved, at the model's rate: what a capture's animation is made of.
@@ -342,4 +346,50 @@ pub(crate) fn median_rows(x: Tensor<2>, n: usize) -> Tensor<2> {
         })
         .collect();
     Tensor::from_data(TensorData::new(median, [1, width]), &device)
+}
+
+impl Solver for MocapSolverModel {
+    fn kind(&self) -> SolverKind {
+        SolverKind::MocapSolver
+    }
+
+    fn marker_names(&self) -> &[String] {
+        &self.card.marker_names
+    }
+
+    fn joint_names(&self) -> &[String] {
+        &self.card.joint_names
+    }
+
+    fn reference_markers(&self) -> &[usize] {
+        &self.card.reference_markers
+    }
+
+    fn frame_rate(&self) -> f32 {
+        self.card.frame_rate
+    }
+
+    /// Raw markers only; `options` change nothing (overlapping windows are blended instead
+    /// of smoothed).
+    fn solve_animation(&self, markers: Vec<Vec3>, valid: Vec<bool>, _: &SolveOptions) -> Result<Animation, ModelError> {
+        // The markers go before the motion is built: an hour of each is 100 MB.
+        let poses = self.solve_poses(&markers, &valid)?;
+        drop((markers, valid));
+        Ok(self.animation(poses))
+    }
+
+    fn solve_synthetic(
+        &self,
+        _: &TakeSet,
+        _: &TakeRecord,
+        raw: &[Vec3],
+        valid: &[bool],
+    ) -> Result<Solution, ModelError> {
+        let solved = self.solve_frames(raw, valid)?;
+        Ok(Solution { rotations: solved.global_rotations, positions: solved.positions, markers: Some(solved.markers) })
+    }
+
+    fn inputs(&self) -> &'static str {
+        "raw markers only"
+    }
 }

@@ -17,7 +17,7 @@ use crate::normalise::{CleanedSpan, RegistrationInputs};
 use crate::pose_prior::PosePrior;
 use crate::refine::Refinement;
 use crate::registration::ReliabilityModel;
-use crate::training::{Loss, Progress, SplitMix, TrainReport, TrainingConfig, train};
+use crate::training::{Progress, SplitMix, TrainReport, TrainingConfig, train_reliability};
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -111,6 +111,21 @@ pub fn train_mocap_solver(
     checkpoints: Option<&Path>,
     progress: &mut dyn FnMut(SolverStage, Option<Progress>),
 ) -> Result<(MocapSolverModel, SolverTrainingReport), ModelError> {
+    train_mocap_solver_with(set, recipe, checkpoints, None, progress)
+}
+
+/// [`train_mocap_solver`] with F_MR given (`reliability`: trained already, e.g. shared by
+/// the ablations' variants) or trained (`None`).
+///
+/// # Errors
+/// If there are no training takes or a checkpoint cannot be written.
+pub fn train_mocap_solver_with(
+    set: &TakeSet,
+    recipe: &SolverTraining,
+    checkpoints: Option<&Path>,
+    reliability: Option<ReliabilityNet>,
+    progress: &mut dyn FnMut(SolverStage, Option<Progress>),
+) -> Result<(MocapSolverModel, SolverTrainingReport), ModelError> {
     let mut takes = set.split(Split::Train);
     if takes.is_empty() {
         return Err(ModelError::Incompatible("the data holds no training takes".into()));
@@ -142,23 +157,21 @@ pub fn train_mocap_solver(
     let cleaned: Vec<Vec<(usize, Vec<CleanedSpan>)>> =
         takes.par_iter().map(|take| clean_passes(&take.raw, &take.valid, m, &normalisation)).collect();
     let reliability_path = checkpoint(SolverStage::Reliability);
-    let saved = match &reliability_path {
-        Some(p) => Network::load_if_saved(p)?,
-        None => None,
+    let saved = match (&reliability, &reliability_path) {
+        (None, Some(p)) => Network::load_if_saved(p)?.map(ReliabilityNet),
+        _ => None,
     };
-    let reliability = match saved {
-        Some(net) => ReliabilityNet(net),
+    let reliability = match reliability.or(saved) {
+        Some(net) => net,
         None => {
             progress(SolverStage::Reliability, None);
             let first: Vec<Vec<CleanedSpan>> =
                 cleaned.iter().map(|passes| passes.first().map(|p| p.1.clone()).unwrap_or_default()).collect();
             let examples = reliability_examples(set, &takes, &first, 2);
             drop(first);
-            let trained = train(&examples, Loss::BinaryCrossEntropy, &recipe.reliability, &mut |p| {
-                progress(SolverStage::Reliability, Some(p))
-            });
-            report.reliability = Some(trained.report.clone());
-            let net = ReliabilityNet(Network::new(trained, recipe.reliability.hidden, recipe.reliability.blocks));
+            let (net, run) =
+                train_reliability(&examples, &recipe.reliability, &mut |p| progress(SolverStage::Reliability, Some(p)));
+            report.reliability = Some(run);
             if let Some(p) = &reliability_path {
                 net.0.save(p)?;
             }
