@@ -13,7 +13,7 @@ output back to global coordinates, optionally smooths it over time (Savitzky-Gol
 orthogonalises the rotation matrices (SVD) before taking local rotations.
 */
 
-use crate::capture::{SolveOptions, SolverKind};
+use crate::capture::SolveOptions;
 use crate::data::{
     Examples, TakeSet, clean_takes, holden_examples, holden_features, reliability_examples, rest_markers,
 };
@@ -587,10 +587,6 @@ pub fn train_holden(
 }
 
 impl Solver for HoldenModel {
-    fn kind(&self) -> SolverKind {
-        SolverKind::Holden
-    }
-
     fn marker_names(&self) -> &[String] {
         &self.card.marker_names
     }

@@ -173,7 +173,10 @@ impl Model {
 
     /// Which solver this is.
     pub fn kind(&self) -> SolverKind {
-        self.solver().kind()
+        match self {
+            Model::MocapSolver(_) => SolverKind::MocapSolver,
+            Model::Holden(_) => SolverKind::Holden,
+        }
     }
 
     /// The model's marker names, in its order.

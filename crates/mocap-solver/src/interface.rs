@@ -2,7 +2,7 @@
 //! [`crate::baseline::HoldenModel`]): [`crate::capture`] solves captures through it and
 //! [`crate::eval`] evaluates through it, so a new solver needs one impl to reach both.
 
-use crate::capture::{SolveOptions, SolverKind};
+use crate::capture::SolveOptions;
 use crate::data::TakeSet;
 use crate::inference::ModelError;
 use mocap_core::{Motion, Quat, Skeleton, Vec3};
@@ -29,9 +29,6 @@ pub struct Solution {
 
 /// A trained solver: what it expects and how it solves.
 pub trait Solver: Sync {
-    /// Which solver this is.
-    fn kind(&self) -> SolverKind;
-
     /// The model's marker names, in its order.
     fn marker_names(&self) -> &[String];
 
@@ -74,10 +71,6 @@ pub trait Solver: Sync {
 
 /// A borrowed solver is one.
 impl<S: Solver + ?Sized> Solver for &S {
-    fn kind(&self) -> SolverKind {
-        (**self).kind()
-    }
-
     fn marker_names(&self) -> &[String] {
         (**self).marker_names()
     }

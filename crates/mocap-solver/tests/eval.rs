@@ -6,9 +6,11 @@ mod common;
 
 use common::takes;
 use mocap_core::{Quat, Vec3};
+use mocap_solver::capture::SolveOptions;
 use mocap_solver::data::{TakeSet, global_joints, skin_markers};
 use mocap_solver::eval::{EvalSettings, Protocol, Solution, Solver, Sweep, corrupt_take, evaluate};
 use mocap_solver::inference::ModelError;
+use mocap_solver::interface::Animation;
 use mocap_synth::shard::TakeRecord;
 
 /// Returns the ground truth, rotated by `angle` about Z per joint and moved by `offset`.
@@ -17,8 +19,35 @@ struct Oracle {
     angle: f32,
 }
 
+/// An oracle solves synthetic takes only: it has no model to solve a capture with.
 impl Solver for Oracle {
-    fn solve(&self, set: &TakeSet, take: &TakeRecord, _raw: &[Vec3], _valid: &[bool]) -> Result<Solution, ModelError> {
+    fn marker_names(&self) -> &[String] {
+        &[]
+    }
+
+    fn joint_names(&self) -> &[String] {
+        &[]
+    }
+
+    fn reference_markers(&self) -> &[usize] {
+        &[]
+    }
+
+    fn frame_rate(&self) -> f32 {
+        0.0
+    }
+
+    fn solve_animation(&self, _: Vec<Vec3>, _: Vec<bool>, _: &SolveOptions) -> Result<Animation, ModelError> {
+        Err(ModelError::Incompatible("an oracle solves synthetic takes only".into()))
+    }
+
+    fn solve_synthetic(
+        &self,
+        set: &TakeSet,
+        take: &TakeRecord,
+        _raw: &[Vec3],
+        _valid: &[bool],
+    ) -> Result<Solution, ModelError> {
         let (mut r, mut p) = (Vec::new(), Vec::new());
         for f in 0..take.frames() {
             for (q, x) in global_joints(&set.meta, take, f) {

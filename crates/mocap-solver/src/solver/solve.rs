@@ -4,7 +4,7 @@
 use super::card::MocapSolverModel;
 use super::decoder::{Decoder, INPUT_BOUND};
 use super::windows::{CHUNK_WINDOWS, clean_whole_take, pass_spans, window_input};
-use crate::capture::{SolveOptions, SolverKind};
+use crate::capture::SolveOptions;
 use crate::data::TakeSet;
 use crate::inference::ModelError;
 use crate::interface::{Animation, Solution, Solver};
@@ -349,10 +349,6 @@ pub(crate) fn median_rows(x: Tensor<2>, n: usize) -> Tensor<2> {
 }
 
 impl Solver for MocapSolverModel {
-    fn kind(&self) -> SolverKind {
-        SolverKind::MocapSolver
-    }
-
     fn marker_names(&self) -> &[String] {
         &self.card.marker_names
     }
