@@ -1,7 +1,7 @@
 /*!
 One call solves a labelled marker capture, whichever solver: `mocap solve`, the C ABI and
-the Blender add-on all go through [`Model::solve_capture`], so a new solver reaches every
-one of them without code of its own.
+the Blender add-on all go through [`Model::solve_capture`], which solves through the model's
+[`Solver`] impl, so a new solver reaches every one of them without code of its own.
 
 The capture's labels are matched to the model's markers (case-insensitive, any `Subject:`
 prefix ignored); a model marker the capture lacks is occluded for the whole take, and points

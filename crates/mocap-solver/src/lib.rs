@@ -13,13 +13,14 @@ seconds. The networks run on burn 0.22's pure-Rust CPU backend (`Device::flex()`
 
 Normalisation: [`outliers`] (one window), [`registration`] (one window), [`normalise`] (a
 whole take, window by window). MoCap-Solver: [`skeletal`] (skeleton-aware operators),
-[`kinematics`] (FK and LBS on tensors), [`encoders`] (the networks), [`solver`] (training,
-model folders, solving), [`refine`] (the per-frame marker fit after it) with its [`pose_prior`]. The baseline
+[`kinematics`] (FK and LBS on tensors), [`encoders`] (the networks), [`solver`] (training
+and solving), [`refine`] (the per-frame marker fit after it) with its [`pose_prior`]. The baseline
 follows burn's example layout: [`model`] (the residual MLP it shares with F_MR), [`data`]
 (examples cut from shards), [`training`] (the loop) and [`inference`] (running and saving
 networks); [`baseline`] puts it together and [`smoothing`] is its optional Savitzky-Golay
-filter. [`capture`] is the front ends' call, [`eval`] the harness and [`metrics`] the
-numbers.
+filter. Both solvers implement [`interface::Solver`]: [`capture`] (the front ends' call)
+and [`eval`] (the harness, with [`metrics`] the numbers) go through it. [`io`] reads and
+writes every file: model folders, networks, checkpoints and shards.
 */
 #![deny(missing_docs)]
 

@@ -6,11 +6,9 @@ local frame of its reference markers' rest (T-pose) layout.
 # The fit
 [`fit_rigid`] is Horn's closed-form quaternion method (Horn 1987): the rotation is the
 eigenvector of the largest eigenvalue of a 4x4 symmetric matrix built from the weighted
-cross-covariance of the centred points. It is solved here with cyclic Jacobi rotations in
-f64 rather than with a linear-algebra crate: a 4x4 symmetric eigenproblem is a few dozen
-lines, Jacobi is unconditionally convergent and accurate for it, the result is always a
-proper rotation (no reflection fix-up as with an SVD), and the crate stays on `mocap-core`
-alone. Degenerate inputs (no points, coincident points, collinear points) get a defined
+cross-covariance of the centred points; the moments and the rotation are
+`mocap_core::rigid`'s (the one rigid fit of the workspace), in f64, and the result is always
+a proper rotation (no reflection fix-up as with an SVD). Degenerate inputs (no points, coincident points, collinear points) get a defined
 answer and a [`Degeneracy`] flag instead of an arbitrary rotation.
 
 # Window normalisation

@@ -36,18 +36,19 @@ card's `refinement` says).
 `reliability.bpk` + `reliability.json` (F_MR).
 
 # Layout
-[`windows`] cuts and normalises the training windows, [`recipe`] says how to train,
-[`card`] is what a model is (its card, shapes and networks), [`decoder`] decodes codes into
-poses and holds the losses, [`training`] trains the four networks and [`solve`] solves
-takes; model folders are read and written by [`crate::io`].
+`windows` cuts and normalises the training windows, `recipe` says how to train, `card` is
+what a model is (its card, shapes and networks), `decoder` decodes codes into poses and
+holds the losses, `training` trains F_MR and the four networks and `solve` solves takes
+(the [`crate::interface::Solver`] impl included); model folders are read and written by
+[`crate::io`].
 */
 
-pub mod card;
-pub mod decoder;
-pub mod recipe;
-pub mod solve;
-pub mod training;
-pub mod windows;
+mod card;
+mod decoder;
+mod recipe;
+mod solve;
+mod training;
+mod windows;
 
 pub use card::{KIND, MocapSolverModel, Networks, PART_WEIGHTS, SolverCard, Standardisers};
 pub use recipe::{SolverStage, SolverTraining, SolverTrainingReport, StageReport, TRAINING_WINDOW};
