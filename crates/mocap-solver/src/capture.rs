@@ -1,7 +1,7 @@
 /*!
 One call solves a labelled marker capture, whichever solver: `mocap solve`, the C ABI and
-the Blender add-on all go through [`Model::solve_capture`], so a new solver reaches every
-one of them without code of its own.
+the Blender add-on all go through [`Model::solve_capture`], which solves through the model's
+[`Solver`] impl, so a new solver reaches every one of them without code of its own.
 
 The capture's labels are matched to the model's markers (case-insensitive, any `Subject:`
 prefix ignored); a model marker the capture lacks is occluded for the whole take, and points
@@ -12,11 +12,11 @@ every frame of the capture at its own rate.
 
 use crate::baseline::HoldenModel;
 use crate::inference::ModelError;
+pub use crate::interface::Solver;
 use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
-use mocap_core::{MarkerTake, Motion, Quat, Skeleton, Vec3, split_subject};
-use mocap_synth::markerset::Influence;
-use std::path::Path;
+use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
+use mocap_synth::markerset::{Influence, skin};
 
 /// Which solver a model is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -163,24 +163,11 @@ impl Model {
         })
     }
 
-    /// Loads a model folder of either kind (its `model.json` says which).
-    ///
-    /// # Errors
-    /// If the folder does not hold a model.
-    pub fn load(dir: &Path) -> Result<Model, ModelError> {
-        let card = dir.join("model.json");
-        let json = std::fs::read_to_string(&card).map_err(|source| ModelError::Io { path: card.clone(), source })?;
-        let kind: serde_json::Value =
-            serde_json::from_str(&json).map_err(|e| ModelError::Json { path: card.clone(), message: e.to_string() })?;
-        match kind.get("kind").and_then(|k| k.as_str()) {
-            Some(crate::baseline::KIND) => Ok(Model::Holden(Box::new(HoldenModel::load(dir)?))),
-            Some(crate::solver::KIND) => Ok(Model::MocapSolver(Box::new(MocapSolverModel::load(dir)?))),
-            other => Err(ModelError::Incompatible(format!(
-                "{}: unknown model kind {other:?} (expected {:?} or {:?})",
-                card.display(),
-                crate::solver::KIND,
-                crate::baseline::KIND
-            ))),
+    /// The model as the one solver interface.
+    pub fn solver(&self) -> &dyn Solver {
+        match self {
+            Model::MocapSolver(m) => m.as_ref(),
+            Model::Holden(h) => h.as_ref(),
         }
     }
 
@@ -194,26 +181,17 @@ impl Model {
 
     /// The model's marker names, in its order.
     pub fn marker_names(&self) -> &[String] {
-        match self {
-            Model::MocapSolver(m) => &m.card.marker_names,
-            Model::Holden(m) => &m.card.marker_names,
-        }
+        self.solver().marker_names()
     }
 
     /// The model's joint names, in its order.
     pub fn joint_names(&self) -> &[String] {
-        match self {
-            Model::MocapSolver(m) => &m.card.joint_names,
-            Model::Holden(m) => &m.card.joint_names,
-        }
+        self.solver().joint_names()
     }
 
     /// The frame rate the model solves at.
     pub fn frame_rate(&self) -> f64 {
-        f64::from(match self {
-            Model::MocapSolver(m) => m.card.frame_rate,
-            Model::Holden(m) => m.card.frame_rate,
-        })
+        f64::from(self.solver().frame_rate())
     }
 
     /// Solves a labelled capture (see the module documentation).
@@ -225,10 +203,7 @@ impl Model {
         let names = self.marker_names();
         let labels = match_labels(names, &take.labels);
         let m = names.len();
-        let references = match self {
-            Model::MocapSolver(s) => &s.card.reference_markers,
-            Model::Holden(h) => &h.card.reference_markers,
-        };
+        let references = self.solver().reference_markers();
         if labels.matched.len() * 2 < m || references.iter().all(|&r| labels.columns[r].is_none()) {
             return Err(ModelError::Incompatible(format!(
                 "the capture has {} of the model's {m} markers (missing: {}); its labels are: {}",
@@ -249,20 +224,7 @@ impl Model {
             if resample { std::borrow::Cow::Owned(take.resampled(rate)) } else { std::borrow::Cow::Borrowed(take) };
         let (markers, valid) = gather(&at_rate, &labels.columns);
         drop(at_rate);
-        let (skeleton, motion, configuration) = match self {
-            // The markers go before the motion is built: an hour of each is 100 MB.
-            Model::MocapSolver(s) => {
-                let poses = s.solve_poses(&markers, &valid)?;
-                drop((markers, valid));
-                s.animation(poses)
-            }
-            Model::Holden(h) => {
-                let smoothing = if options.smoothing { h.card.smoothing } else { None };
-                let solved = h.solve_markers(&markers, &valid, smoothing)?;
-                drop((markers, valid));
-                h.animation(solved)
-            }
-        };
+        let (skeleton, motion, configuration) = self.solver().solve_animation(markers, valid, options)?;
         let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
         fit_frame_count(&mut motion, take.frames);
         Ok(SolvedCapture {
@@ -366,11 +328,6 @@ fn clean_markers(
         }
     }
     CleanMarkers { take: clean, confidence }
-}
-
-/// One marker by linear blend skinning: `sum_k w_k (R_k offset_k + p_k)`.
-pub fn skin(influences: &[Influence], world: &[(Quat, Vec3)]) -> Vec3 {
-    influences.iter().map(|i| (world[i.joint].0 * i.offset + world[i.joint].1) * i.weight).sum()
 }
 
 #[cfg(test)]

@@ -6,11 +6,9 @@ local frame of its reference markers' rest (T-pose) layout.
 # The fit
 [`fit_rigid`] is Horn's closed-form quaternion method (Horn 1987): the rotation is the
 eigenvector of the largest eigenvalue of a 4x4 symmetric matrix built from the weighted
-cross-covariance of the centred points. It is solved here with cyclic Jacobi rotations in
-f64 rather than with a linear-algebra crate: a 4x4 symmetric eigenproblem is a few dozen
-lines, Jacobi is unconditionally convergent and accurate for it, the result is always a
-proper rotation (no reflection fix-up as with an SVD), and the crate stays on `mocap-core`
-alone. Degenerate inputs (no points, coincident points, collinear points) get a defined
+cross-covariance of the centred points; the moments and the rotation are
+`mocap_core::rigid`'s (the one rigid fit of the workspace), in f64, and the result is always
+a proper rotation (no reflection fix-up as with an SVD). Degenerate inputs (no points, coincident points, collinear points) get a defined
 answer and a [`Degeneracy`] flag instead of an arbitrary rotation.
 
 # Window normalisation
@@ -37,7 +35,7 @@ picks the frame of smallest rotation over the whole window with no reliability n
 its numbers come with oracle registration. Here the transform only ever sees raw markers.
 */
 
-use mocap_core::rigid::{horn_rotation, symmetric_eigen, symmetric_eigenvalues3};
+use mocap_core::rigid::{Centring, PairMoments, symmetric_eigen, symmetric_eigenvalues3, weighted_moments};
 use mocap_core::{Quat, Vec3};
 
 /// A rigid transform (rotation then translation, no scale): `p ↦ rotation * p + translation`.
@@ -149,42 +147,16 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
     let used = |i: usize| weights[i] > 0.0 && weights[i].is_finite() && source[i].is_finite() && target[i].is_finite();
 
     // One pass of weighted moments about the first point used (a shift that keeps the
-    // centring below from cancelling digits), then centred algebraically.
-    let Some(first) = (0..source.len()).find(|&i| used(i)) else {
+    // centring from cancelling digits), then centred algebraically.
+    let pairs = (0..source.len())
+        .filter(|&i| used(i))
+        .map(|i| (source[i].as_dvec3(), target[i].as_dvec3(), f64::from(weights[i])));
+    let Some(moments) = weighted_moments(pairs, Centring::FirstPair) else {
         return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
     };
-    let (s0, t0) = (source[first].as_dvec3(), target[first].as_dvec3());
-    let mut total = 0.0f64;
-    let (mut sc, mut tc) = ([0.0f64; 3], [0.0f64; 3]);
-    let (mut cov_s, mut cov_t, mut cross) = ([[0.0f64; 3]; 3], [[0.0f64; 3]; 3], [[0.0f64; 3]; 3]);
-    for i in (first..source.len()).filter(|&i| used(i)) {
-        let w = f64::from(weights[i]);
-        let a = (source[i].as_dvec3() - s0).to_array();
-        let b = (target[i].as_dvec3() - t0).to_array();
-        total += w;
-        for r in 0..3 {
-            sc[r] += w * a[r];
-            tc[r] += w * b[r];
-            for c in 0..3 {
-                cov_s[r][c] += w * a[r] * a[c];
-                cov_t[r][c] += w * b[r] * b[c];
-                cross[r][c] += w * a[r] * b[c];
-            }
-        }
-    }
-    if total <= 0.0 {
-        return RigidFit { transform: RigidTransform::IDENTITY, rms: 0.0, degeneracy: Degeneracy::Empty };
-    }
-    sc = sc.map(|x| x / total);
-    tc = tc.map(|x| x / total);
-    for r in 0..3 {
-        for c in 0..3 {
-            cov_s[r][c] -= total * sc[r] * sc[c];
-            cov_t[r][c] -= total * tc[r] * tc[c];
-            cross[r][c] -= total * sc[r] * tc[c];
-        }
-    }
-    let (sc, tc) = (std::array::from_fn(|k| sc[k] + s0[k]), std::array::from_fn(|k| tc[k] + t0[k]));
+    let PairMoments { total, source_centre, target_centre, source_covariance: cov_s, target_covariance: cov_t, cross } =
+        moments;
+    let (sc, tc) = (source_centre.to_array(), target_centre.to_array());
     let (shape_s, shape_t) = (shape(cov_s, total), shape(cov_t, total));
     let degeneracy = match (shape_s, shape_t) {
         (Degeneracy::Coincident, _) | (_, Degeneracy::Coincident) => Degeneracy::Coincident,
@@ -204,7 +176,7 @@ pub fn fit_rigid(source: &[Vec3], target: &[Vec3], weights: &[f32]) -> RigidFit 
             }
             Quat::from_rotation_arc(to_vec3(axis_s), to_vec3(v))
         }
-        _ => horn_rotation(&cross).as_quat().normalize(),
+        _ => moments.rotation().as_quat().normalize(),
     };
     let translation = to_vec3(tc) - rotation * to_vec3(sc);
     let transform = RigidTransform { rotation, translation };
