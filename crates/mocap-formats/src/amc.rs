@@ -37,7 +37,7 @@
 //! Acclaim's. Translation dofs (`tx ty tz`) move a joint by C·t; `l` (length) dofs are
 //! read and ignored with a warning.
 
-use crate::bvh::{MAX_TRANSFORMS, Rot, gunzip, line_at, number, text};
+use crate::text::{MAX_TRANSFORMS, Rot, gunzip, line_at, number, text};
 use crate::{Error, Format, ReadOptions, SkeletalFile, Warnings};
 use mocap_core::{Conventions, Joint, LengthUnit, Motion, Quat, Skeleton, UpAxis, Vec3};
 use std::collections::{HashMap, HashSet};

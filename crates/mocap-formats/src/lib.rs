@@ -40,13 +40,16 @@ mod error;
 #[cfg(feature = "fbx")]
 pub mod fbx;
 pub mod gltf;
+mod io;
+mod text;
 pub mod trc;
 
 pub use error::{Error, Warning, Warnings};
+pub use io::write_atomically;
+pub(crate) use io::{FileBytes, put};
 
 use mocap_core::{Conventions, LengthUnit, MarkerTake, Motion, Skeleton, UpAxis};
 use std::fmt;
-use std::io::Write;
 use std::path::Path;
 
 /// A file format this crate knows.
@@ -315,68 +318,6 @@ pub fn write_markers(take: &MarkerTake, path: &Path, options: &WriteOptions) -> 
     })
 }
 
-/// A file's contents: memory-mapped when large (mocap takes reach gigabytes, and copying
-/// them costs as much as decoding), read into memory when small.
-enum FileBytes {
-    Mapped(memmap2::Mmap),
-    Read(Vec<u8>),
-}
-
-impl FileBytes {
-    fn open(path: &Path) -> Result<FileBytes, Error> {
-        let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        let len = file.metadata().map_err(|e| Error::io(path, e))?.len();
-        if len >= 1 << 20 {
-            // SAFETY: the map is read-only and dropped before this call returns; a file
-            // truncated meanwhile by another process would fault, as with any mmap reader
-            // (ripgrep makes the same trade).
-            // Populated up front: one kernel call instead of a page fault per 4 KiB.
-            if let Ok(map) = unsafe { memmap2::MmapOptions::new().populate().map(&file) } {
-                return Ok(FileBytes::Mapped(map));
-            }
-        }
-        let mut bytes = Vec::with_capacity(len as usize);
-        std::io::Read::read_to_end(&mut &file, &mut bytes).map_err(|e| Error::io(path, e))?;
-        Ok(FileBytes::Read(bytes))
-    }
-}
-
-impl std::ops::Deref for FileBytes {
-    type Target = [u8];
-    fn deref(&self) -> &[u8] {
-        match self {
-            FileBytes::Mapped(m) => m,
-            FileBytes::Read(v) => v,
-        }
-    }
-}
-
-/// Runs `write` into a temporary file next to `path`, then renames it to `path`.
-pub fn write_atomically<T>(
-    path: &Path,
-    write: impl FnOnce(&mut std::io::BufWriter<std::fs::File>) -> Result<T, Error>,
-) -> Result<T, Error> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .ok_or_else(|| Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidInput, "not a file path")))?;
-    let tmp = dir.join(format!(".{}.{}.tmp", name.to_string_lossy(), std::process::id()));
-    // Errors name `path`, what the caller asked for, never the hidden temporary file.
-    let result = (|| {
-        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, e))?;
-        let mut out = std::io::BufWriter::with_capacity(1 << 20, file);
-        let value = write(&mut out)?;
-        let file = out.into_inner().map_err(|e| Error::io(path, e.into_error()))?;
-        file.sync_all().map_err(|e| Error::io(path, e))?;
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
-        Ok(value)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
 fn unknown_extension(path: &Path) -> Error {
     Error::io(
         path,
@@ -385,9 +326,4 @@ fn unknown_extension(path: &Path) -> Error {
             format!("unknown file extension (expected one of {EXTENSIONS})"),
         ),
     )
-}
-
-/// Writes all of `bytes`, mapping failures to [`Error::Io`].
-pub(crate) fn put(out: &mut impl Write, bytes: &[u8]) -> Result<(), Error> {
-    out.write_all(bytes).map_err(Error::from)
 }

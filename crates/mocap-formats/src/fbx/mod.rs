@@ -83,6 +83,19 @@ mod writer;
 #[cfg(doc)]
 use mocap_core::MarkerTake;
 
+/// Suffix of the leaf bone that stores a joint's end site (`<joint>_end`, Blender's bone tips).
+const END_SUFFIX: &str = "_end";
+
+/// The name of the leaf bone that stores `joint`'s end site.
+fn end_site_name(joint: &str) -> String {
+    format!("{joint}{END_SUFFIX}")
+}
+
+/// Whether a leaf bone named `leaf` stores the end site of the joint named `parent`.
+fn is_end_site_of(leaf: &str, parent: &str) -> bool {
+    leaf.strip_suffix(END_SUFFIX) == Some(parent)
+}
+
 /// Reads the skeleton, first animation stack and marker nulls of an FBX file (binary or
 /// ASCII); see the [module documentation](self).
 pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<SkeletalFile, Error> {

@@ -1,7 +1,6 @@
 //! The FBX reader: ufbx loads and evaluates the scene; this module picks the skeleton and
 //! marker nulls out of it and samples them into a [`Motion`] and a [`MarkerTake`].
 
-use super::writer::END_SUFFIX;
 use crate::{Error, Format, ReadOptions, SkeletalFile, Warnings};
 use mocap_core::{Conventions, Joint, LengthUnit, MarkerTake, Motion, Quat, Skeleton, UpAxis, Vec3};
 use std::collections::HashSet;
@@ -385,7 +384,7 @@ fn pick_skeleton(nodes: &[&ufbx::Node], warnings: &mut Warnings) -> Picked {
             let node = nodes[i];
             if let Some(p) = parent
                 && node.children.is_empty()
-                && node.element.name.strip_suffix(END_SUFFIX) == Some(&*nodes[picked.joints[p]].element.name)
+                && super::is_end_site_of(&node.element.name, &nodes[picked.joints[p]].element.name)
             {
                 picked.tips.push((p, i));
                 continue;

@@ -16,9 +16,6 @@ const VERSION: u32 = 7400;
 /// The animation stack (take) name.
 const TAKE: &str = "take";
 
-/// Suffix of the leaf bone that stores a joint's end site.
-pub(crate) const END_SUFFIX: &str = "_end";
-
 /// Name of the null that groups the marker nulls.
 const MARKERS_GROUP: &str = "Markers";
 
@@ -367,7 +364,7 @@ impl<'a> Document<'a> {
             );
             ids.push(id);
             pose_nodes.push(bind(id, rest[j]));
-            let tip = format!("{name}{END_SUFFIX}");
+            let tip = super::end_site_name(&name);
             // A tip is a leaf bone, unless a joint already has that name.
             if let Some(end) = joint.end_site
                 && skeleton.index(&tip).is_none()

@@ -2,7 +2,7 @@
 //! hierarchy and the animation sampling are handled here with every offset checked.
 
 use super::{EXTRA_FRAME_RATE, EXTRA_MARKER_FRAME_RATE, MARKERS_NODE};
-use crate::bvh::MAX_TRANSFORMS;
+use crate::text::MAX_TRANSFORMS;
 use crate::{Error, Format, ReadOptions, SkeletalFile, Warnings};
 use base64::Engine as _;
 use glam::{DQuat, DVec3};
