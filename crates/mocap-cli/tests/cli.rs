@@ -10,19 +10,11 @@ fn mocap(args: &[&str]) -> Output {
 }
 
 fn shared(dir: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata").join(dir);
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} not found (the shared test data is present in CI)", p.display());
-        None
-    }
+    mocap_testdata::shared(&format!("testdata/{dir}"))
 }
 
 fn files(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
-    v.sort();
-    v
+    mocap_testdata::files(dir, "")
 }
 
 /// What `info --json` says of a file, or the error it gives: the snapshot of one file.

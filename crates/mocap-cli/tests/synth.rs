@@ -18,13 +18,9 @@ fn root() -> PathBuf {
 }
 
 fn shared() -> Option<PathBuf> {
-    let p = root().join("../shared");
-    if p.join("motions").is_dir() && p.join("testdata/asf_amc").is_dir() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} has no motions/ and testdata/asf_amc/ (the shared data is present in CI)", p.display());
-        None
-    }
+    mocap_testdata::shared("motions")?;
+    mocap_testdata::shared("testdata/asf_amc")?;
+    Some(mocap_testdata::root())
 }
 
 fn mocap(args: &[&str]) -> Output {

@@ -4,21 +4,11 @@
 //! are checked without the shared data.
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
 fn shared_motions() -> Option<PathBuf> {
-    let p = root().join("../shared/motions/cmu_daz");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} is absent (the shared data is present in CI)", p.display());
-        None
-    }
+    mocap_testdata::shared("motions/cmu_daz")
 }
 
 fn mocap(args: &[&str]) -> Output {

@@ -143,8 +143,8 @@ fn blender_key_frame(format: &str, v: &Value, i: usize, rate: f64) -> Option<(f6
 fn blender_imports_match_our_forward_kinematics() {
     let started = Instant::now();
     let root = repo_root();
-    let data = root.join("../shared/testdata");
-    if !data.join("bvh").is_dir() {
+    let data = mocap_testdata::root().join("testdata");
+    if mocap_testdata::shared("testdata/bvh").is_none() {
         return skip(&format!("no test data at {}", data.display()));
     }
     let python = match find_python(&root) {
@@ -395,8 +395,8 @@ fn dist(o: Vec3, b: &[f64]) -> f64 {
 #[test]
 fn blender_keeps_end_bone_lengths_through_our_glb() {
     let root = repo_root();
-    let source = root.join("../shared/testdata/fbx/isaacgym_cmu_07_01.fbx");
-    if !source.is_file() {
+    let source = mocap_testdata::root().join("testdata/fbx/isaacgym_cmu_07_01.fbx");
+    if mocap_testdata::shared("testdata/fbx/isaacgym_cmu_07_01.fbx").is_none() {
         return skip(&format!("no test data at {}", source.display()));
     }
     let python = match find_python(&root) {

@@ -5,12 +5,11 @@ use mocap_core::{Analog, AnalogChannel, Event, MarkerTake, ParamData, Vec3};
 use mocap_formats::c3d::{self, Storage};
 use mocap_formats::trc;
 use mocap_formats::{ReadOptions, WriteOptions};
-mod util;
 
 use std::path::PathBuf;
 
 fn testdata(dir: &str) -> Option<PathBuf> {
-    util::shared(&format!("testdata/{dir}"))
+    mocap_testdata::shared(&format!("testdata/{dir}"))
 }
 
 fn read(path: &std::path::Path) -> mocap_formats::MarkerFile {

@@ -556,7 +556,7 @@ fn outcome(name: &str, reader: Reader, ours: &Ours, dump: Result<&Dump, &String>
 #[test]
 fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
     let root = repo_root();
-    let data = root.join("../shared/testdata/c3d");
+    let data = mocap_testdata::root().join("testdata/c3d");
     let python = match find_python(&root) {
         Ok(p) => p,
         Err(why) => {
@@ -564,7 +564,7 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
             return;
         }
     };
-    if !data.is_dir() {
+    if mocap_testdata::shared("testdata/c3d").is_none() {
         eprintln!("SKIPPED: C3D cross-check against Python readers: no test data at {}", data.display());
         return;
     }
@@ -681,7 +681,7 @@ fn c3d_reader_agrees_with_ezc3d_and_py_c3d() {
 #[test]
 fn files_we_write_read_back_in_ezc3d_and_py_c3d() {
     let root = repo_root();
-    let data = root.join("../shared/testdata/c3d");
+    let data = mocap_testdata::root().join("testdata/c3d");
     let python = match find_python(&root) {
         Ok(p) => p,
         Err(why) => {
@@ -689,7 +689,7 @@ fn files_we_write_read_back_in_ezc3d_and_py_c3d() {
             return;
         }
     };
-    if !data.is_dir() {
+    if mocap_testdata::shared("testdata/c3d").is_none() {
         eprintln!("SKIPPED: written-file cross-check: no test data at {}", data.display());
         return;
     }

@@ -7,11 +7,9 @@
 
 use mocap_core::{LengthUnit, MarkerTake, Motion, Skeleton, UpAxis, Vec3};
 use mocap_formats::{Error, ReadOptions, Scene, SkeletalFile, WriteOptions, amc, bvh, fbx};
+use mocap_testdata::{files, name, shared};
 use std::collections::HashMap;
 use std::path::Path;
-use util::{files, name, shared};
-
-mod util;
 
 /// Largest distance between two joint positions that are the same, in metres (0.1 mm).
 const TOLERANCE: f32 = 1e-4;

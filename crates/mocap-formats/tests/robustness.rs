@@ -38,8 +38,7 @@ fn scale() -> usize {
 }
 
 fn testdata() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata");
-    dir.is_dir().then_some(dir)
+    mocap_testdata::shared("testdata")
 }
 
 /// xorshift64: enough randomness for byte edits, and the same edits on every run.
@@ -208,10 +207,7 @@ fn check_file(path: &Path, reader: Reader) -> Vec<String> {
 
 #[test]
 fn readers_survive_truncated_and_corrupted_files() {
-    let Some(dir) = testdata() else {
-        eprintln!("SKIPPED: ../shared/testdata not found");
-        return;
-    };
+    let Some(dir) = testdata() else { return };
     let mut files: Vec<(PathBuf, Reader)> = Vec::new();
     for (folder, reader) in [("c3d", c3d::read_bytes as Reader), ("trc", trc::read_bytes as Reader)] {
         let entries = std::fs::read_dir(dir.join(folder)).unwrap_or_else(|e| panic!("{folder}: {e}"));

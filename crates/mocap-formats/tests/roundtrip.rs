@@ -8,13 +8,7 @@ use std::fmt::Write;
 use std::path::PathBuf;
 
 fn bvh_dir() -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/testdata/bvh");
-    if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} not found (the shared test data is present in CI)", p.display());
-        None
-    }
+    mocap_testdata::shared("testdata/bvh")
 }
 
 /// A compact, stable description of a skeletal take.

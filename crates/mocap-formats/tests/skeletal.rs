@@ -5,11 +5,9 @@
 
 use mocap_core::{LengthUnit, Motion, Skeleton, Vec3};
 use mocap_formats::{ReadOptions, SkeletalFile, WriteOptions, amc, bvh};
+use mocap_testdata::{files, name, shared};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use util::{files, name, shared};
-
-mod util;
 
 /// The ASF/AMC pairs of the test data.
 fn acclaim_pairs(dir: &Path) -> Vec<(PathBuf, PathBuf)> {
@@ -586,32 +584,4 @@ fn whole_corpus_reads() {
         count += 1;
     }
     assert_eq!(count, 467);
-}
-
-/// Parse speed on the largest BVH of the corpus; run with
-/// `cargo test --release --test skeletal -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn bvh_parse_speed() {
-    let Some(dir) = shared("motions") else { return };
-    let mut all: Vec<PathBuf> = files(&dir.join("cmu_daz"), ".bvh.gz");
-    all.extend(files(&dir.join("cmu_daz_acrnn"), ".bvh.gz"));
-    let gz = all.iter().map(|p| std::fs::read(p).unwrap()).max_by_key(Vec::len).unwrap();
-    let mut bytes = vec![];
-    std::io::Read::read_to_end(&mut flate2::read::GzDecoder::new(&gz[..]), &mut bytes).unwrap();
-    let motion_at = bytes.windows(6).position(|w| w == b"MOTION").unwrap();
-    let rounds = 20;
-    let t = std::time::Instant::now();
-    for _ in 0..rounds {
-        std::hint::black_box(bvh::read_bytes(&bytes, &ReadOptions::default()).unwrap());
-    }
-    let s = t.elapsed().as_secs_f64() / rounds as f64;
-    eprintln!(
-        "BVH read: {:.2} MB ({:.2} MB of MOTION data) in {:.1} ms: {:.0} MB/s whole file, {:.0} MB/s of MOTION data",
-        bytes.len() as f64 / 1e6,
-        (bytes.len() - motion_at) as f64 / 1e6,
-        s * 1e3,
-        bytes.len() as f64 / 1e6 / s,
-        (bytes.len() - motion_at) as f64 / 1e6 / s
-    );
 }

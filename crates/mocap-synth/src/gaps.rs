@@ -23,8 +23,8 @@ rescales a draw to another rate.
 
 The statistics shipped with the crate ([`GapStatistics::default_measured`], the file
 `assets/gap_lengths.json`) were measured from the real C3D takes of the shared test data
-listed in the asset's `takes`; the ignored test `regenerate_gap_asset` in
-`tests/corruption.rs` rebuilds it.
+listed in the asset's `takes`; the example `regenerate_gap_asset`
+(`cargo run -p mocap-synth --example regenerate_gap_asset`) rebuilds it.
 */
 
 use mocap_core::{MarkerTake, split_subject};

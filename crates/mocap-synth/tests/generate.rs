@@ -12,8 +12,8 @@ use mocap_synth::generate::{
 use mocap_synth::markerset::MarkerSet;
 use mocap_synth::rig::{JointMap, Rig};
 use mocap_synth::shard::{ShardReader, ShardWriter, Split, TakeRecord};
+use mocap_testdata::shared;
 use std::collections::{HashMap, HashSet};
-use std::path::{Path, PathBuf};
 
 /// A motion of `skeleton` (the rig's joints) that moves every joint and walks forward.
 fn wiggle(skeleton: &Skeleton, rate: f64, frames: usize, phase: f32) -> Motion {
@@ -412,16 +412,6 @@ fn configs_round_trip_and_reject_unknown_settings() {
     let bad =
         SynthConfig { splits: mocap_synth::generate::SplitFractions { train: 0.9, validation: 0.2, test: 0.1 }, ..c };
     assert!(bad.validate().unwrap_err().to_string().contains("sum to 1"));
-}
-
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} is absent", p.display());
-        None
-    }
 }
 
 #[test]

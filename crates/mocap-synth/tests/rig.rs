@@ -2,42 +2,20 @@
 //! (skipped, with a note, where that folder is absent).
 
 use glam::{Mat4, Quat, Vec3};
-use mocap_core::{MarkerTake, Motion, Skeleton};
-use mocap_formats::{ReadOptions, read_amc, read_markers, read_skeletal};
-use mocap_synth::markerset::{
-    CalibrationOptions, FitReport, Influence, Marker, MarkerSet, WorldFrame, calibrate, evaluate,
-};
+use mocap_core::{Motion, Skeleton};
+use mocap_formats::{ReadOptions, read_skeletal};
+use mocap_synth::markerset::{CalibrationOptions, Influence, Marker, MarkerSet, calibrate, evaluate};
 use mocap_synth::retarget::{mirror, retarget};
 use mocap_synth::rig::{BodyPart, END_SITE, JointMap, Rig};
-use std::path::{Path, PathBuf};
+use mocap_testdata::shared;
 
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared").join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("SKIPPED: {} is absent", p.display());
-        None
-    }
-}
+#[path = "support/hdm05.rs"]
+mod hdm05;
+use hdm05::{acclaim, hdm05_options, hdm05_pair, print_report};
 
 fn daz(take: &str) -> Option<(Skeleton, Motion)> {
     let f = read_skeletal(&shared(&format!("motions/cmu_daz/{take}.bvh.gz"))?, &ReadOptions::default()).unwrap();
     Some((f.skeleton, f.motion))
-}
-
-fn acclaim(amc: &str, asf: &str) -> Option<(Skeleton, Motion)> {
-    let f = read_amc(&shared(amc)?, &shared(asf)?, &ReadOptions::default()).unwrap();
-    Some((f.skeleton, f.motion))
-}
-
-/// The HDM05 take with both markers and solved skeleton: the AMC on body24, and the C3D.
-fn hdm05_pair() -> Option<(Skeleton, Motion, MarkerTake)> {
-    // AMC frame 1 is C3D frame 2925, the C3D's first (SOURCES.md): index 0 for both.
-    let (s, m) = acclaim("testdata/asf_amc/hdm05_HDM_dg_06-03_03_120.amc", "testdata/asf_amc/hdm05_HDM_dg.asf")?;
-    let (skeleton, motion) = retarget(&s, &m, &JointMap::acclaim(), &Rig::body24()).unwrap();
-    let take = read_markers(&shared("testdata/c3d/hdm05_HDM_dg_06-03_03_120.c3d")?, &ReadOptions::default()).unwrap();
-    Some((skeleton, motion, take.take))
 }
 
 /// Where the map puts each rig joint on the source, computed from the map's entries
@@ -250,24 +228,6 @@ fn skinning_agrees_with_matrices() {
     }
 }
 
-/// The HDM05 pair's alignment: same frame index, Vicon's axis permutation.
-fn hdm05_options() -> CalibrationOptions {
-    CalibrationOptions { world: WorldFrame::hdm05(), ..CalibrationOptions::default() }
-}
-
-fn print_report(what: &str, report: &FitReport) {
-    let (axis, angle) = report.world.0.to_axis_angle();
-    eprintln!(
-        "{what}: mean RMS {:.1} mm; take -> skeleton world: {:.2}° about {axis:.3}, then {:.4}",
-        report.mean_rms() * 1e3,
-        angle.to_degrees(),
-        report.world.1
-    );
-    for m in &report.markers {
-        eprintln!("  {:5} {:4} frames  RMS {:5.1} mm  max {:5.1} mm", m.name, m.frames, m.rms * 1e3, m.max * 1e3);
-    }
-}
-
 /// The shipped cmu41 set against the take it was calibrated on (see cmu41_fit.md for the
 /// numbers; these bounds leave a little room over them).
 #[test]
@@ -302,98 +262,4 @@ fn calibration_fits_half_a_take_and_holds_on_the_other_half() {
     print_report("evaluated on frames 101..202", &held);
     assert!(fit.mean_rms() < 0.015, "{}", fit.mean_rms());
     assert!(held.mean_rms() < 0.02, "{}", held.mean_rms());
-}
-
-/// Rewrites `assets/markersets/cmu41.json` and `cmu41_fit.md` from the HDM05 pair:
-/// `cargo test --workspace --test rig -- --ignored regenerate_cmu41`.
-#[test]
-#[ignore = "rewrites the shipped marker set"]
-fn regenerate_cmu41() {
-    let Some((skeleton, motion, take)) = hdm05_pair() else { return };
-    let rig = Rig::body24();
-    let mut template = MarkerSet::cmu41();
-    template.description = "The 41-marker Vicon layout of CMU and HDM05, on body24. Calibrated from HDM05 \
-        HDM_dg_06-03_03_120 (C3D + ASF/AMC retargeted with the acclaim map); fit errors in cmu41_fit.md."
-        .into();
-    let calibrate_with =
-        |options: &CalibrationOptions| calibrate(&template, &rig, &skeleton, &motion, &take, options).unwrap();
-    let (set, fit) = calibrate_with(&hdm05_options());
-    print_report("calibrated", &fit);
-    let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/markersets");
-    std::fs::write(assets.join("cmu41.json"), set.to_json(&rig)).unwrap();
-
-    let (first, _) = calibrate_with(&CalibrationOptions { frames: Some(0..101), ..hdm05_options() });
-    let held =
-        evaluate(&first, &skeleton, &motion, &take, &CalibrationOptions { frames: Some(101..202), ..hdm05_options() })
-            .unwrap();
-    let (_, single) = calibrate_with(&CalibrationOptions { blend: false, ..hdm05_options() });
-    let (_, fitted) = calibrate_with(&CalibrationOptions { world: WorldFrame::Fit, ..hdm05_options() });
-    let shifts: Vec<String> = (-3i64..=3)
-        .map(|shift| {
-            let (_, r) = calibrate_with(&CalibrationOptions { frame_offset: shift, blend: false, ..hdm05_options() });
-            format!("| {shift:+} | {:.1} |", r.mean_rms() * 1e3)
-        })
-        .collect();
-    let (axis, angle) = fitted.world.0.to_axis_angle();
-    // As a turn of at most 180°, and its distance from the permutation (2 asin |xyz|).
-    let (axis, angle) =
-        if angle > std::f32::consts::PI { (-axis, std::f32::consts::TAU - angle) } else { (axis, angle) };
-    let turn = 2.0 * (fitted.world.0 * Quat::from_rotation_z(std::f32::consts::FRAC_PI_2)).xyz().length().asin();
-    let mut md = String::new();
-    md.push_str("# cmu41 calibration fit\n\n");
-    md.push_str(
-        "Written by `cargo test --workspace --test rig -- --ignored regenerate_cmu41` (crates/mocap-synth/tests/rig.rs).\n\n\
-        Data: HDM05 `HDM_dg_06-03_03_120` from `shared/testdata/` (a walk of about 3 m): the C3D markers (`Daniel:` \
-        labels, 202 frames at 120 Hz) and the Vicon solve `hdm05_HDM_dg.asf` + `.amc`, retargeted onto body24 with \
-        `assets/maps/acclaim.json`.\n\n\
-        Frames: AMC frame 1 is C3D frame 2925, the file's first (SOURCES.md). Shifting the take against the motion fits \
-        worse (single-joint fits, mean RMS):\n\n| take shift (frames) | mean RMS (mm) |\n|---|---|\n",
-    );
-    md.push_str(&shifts.join("\n"));
-    md.push_str(&format!(
-        "\n\nWorld frames: Vicon wrote the ASF/AMC with the lab axes permuted cyclically (file x, y, z = lab Y, Z, X), \
-        so after the ASF reader's Y-up conversion the C3D maps onto the skeleton by a -90° turn about Z and no \
-        translation (`WorldFrame::hdm05`); the calibration uses that. Fitting the transform instead finds a turn of \
-        {:.2}° about ({:.3}, {:.3}, {:.3}) ({:.2}° from the permutation) and a shift of ({:.1}, {:.1}, {:.1}) mm, \
-        with a mean RMS of {:.1} mm: no better, because in a straight walk the trunk hardly turns and the transform \
-        trades against the trunk markers' offsets.\n\n",
-        angle.to_degrees(),
-        axis.x,
-        axis.y,
-        axis.z,
-        turn.to_degrees(),
-        fitted.world.1.x * 1e3,
-        fitted.world.1.y * 1e3,
-        fitted.world.1.z * 1e3,
-        fitted.mean_rms() * 1e3,
-    ));
-    md.push_str(&format!(
-        "Mean per-marker RMS: **{:.1} mm** ({:.1} mm with single joints only). Calibrated on frames 0..101 and \
-        evaluated on 101..202: {:.1} mm.\n\n\
-        What remains is mostly the Vicon solve's own misfit, not the skinning: the four pelvis markers share one \
-        residual, a vertical bounce of up to 2 cm over the gait cycle that the solved skeleton does not follow (its \
-        ankles fit the ankle markers to 2 mm), and the trunk and head markers carry the same. On top come soft tissue \
-        and marker wobble, and the head sitting at Acclaim's upperneck (its head markers also carry the upper neck's \
-        rotation). Joints are chosen from the template's joint and its parent and children, moving only for a tenth \
-        less error: a walk cannot tell the spine joints apart.\n\n\
-        | marker | part | joints (weight) | frames | RMS (mm) | max (mm) | single joint RMS (mm) |\n|---|---|---|---|---|---|---|\n",
-        fit.mean_rms() * 1e3,
-        single.mean_rms() * 1e3,
-        held.mean_rms() * 1e3
-    ));
-    for ((m, f), s) in set.markers.iter().zip(&fit.markers).zip(&single.markers) {
-        let joints: Vec<String> =
-            m.influences.iter().map(|i| format!("{} ({:.2})", rig.joints()[i.joint].name, i.weight)).collect();
-        md.push_str(&format!(
-            "| {} | {} | {} | {} | {:.1} | {:.1} | {:.1} |\n",
-            m.name,
-            m.part.name(),
-            joints.join(", "),
-            f.frames,
-            f.rms * 1e3,
-            f.max * 1e3,
-            s.rms * 1e3
-        ));
-    }
-    std::fs::write(assets.join("cmu41_fit.md"), md).unwrap();
 }
