@@ -2,6 +2,7 @@
 //! Each subcommand lives in `cmd/`, rendering in `output.rs`; exit codes are decided here.
 
 mod cmd;
+mod dataset;
 mod output;
 mod plot;
 

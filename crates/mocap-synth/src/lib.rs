@@ -3,17 +3,17 @@ Synthetic training data for the solver, made from real motions: the `body24` tem
 rig and the retargeting of source skeletons onto it ([`rig`], [`retarget`]), marker sets
 skinned to the rig by linear blend skinning ([`markerset`]), per-subject body and suit
 variation, the corruption real optical data suffers ([`corruption`], with gap lengths
-measured from real takes in [`gaps`]), compact training shards ([`shard`]), and the
-generator that makes whole data sets of them from motions ([`generate`]), and, with the
-`dataset` feature, the builder that does so from a folder of motion files (`dataset`).
+measured from real takes in [`gaps`]), compact training shards ([`shard`]), the generator
+that makes whole data sets of them from motions ([`generate`]), and a data set's shards and
+manifest in memory ([`dataset`]).
 
-Without that feature it depends on `mocap-core` only, so the solver can read shards without
-pulling in file formats; the `dataset` module reads motion files with `mocap-formats`. Conventions are the core's: metres, Z up, seconds.
+It depends on `mocap-core` only: it works on motions and bytes in memory, and reading motion
+files and writing data-set folders is the caller's (`mocap synth`). Conventions are the
+core's: metres, Z up, seconds.
 */
 #![deny(missing_docs)]
 
 pub mod corruption;
-#[cfg(feature = "dataset")]
 pub mod dataset;
 pub mod gaps;
 pub mod generate;

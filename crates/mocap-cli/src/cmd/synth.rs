@@ -1,13 +1,13 @@
 //! `mocap synth`: synthetic training data from a motion library, written as training shards
-//! with a manifest and optionally a few takes as files to look at (mocap_synth::dataset);
+//! with a manifest and optionally a few takes as files to look at (crate::dataset);
 //! this command parses the options and prints progress.
 
 use super::progress_bar;
+use crate::dataset::{self, DatasetOptions, Progress};
 use anyhow::{Context, bail};
 use clap::Args;
 use indicatif::ProgressBar;
 use mocap_synth::corruption::{CorruptionConfig, Events};
-use mocap_synth::dataset::{self, DatasetOptions, Progress};
 use mocap_synth::gaps::GapStatistics;
 use mocap_synth::generate::{SynthConfig, split_name};
 use mocap_synth::markerset::MarkerSet;
@@ -388,7 +388,6 @@ pub fn run(args: &SynthArgs, quiet: bool) -> anyhow::Result<()> {
         Progress::Making { frames } => start_bar(frames, "frames", "making"),
         Progress::Frames(n) => bar.lock().expect("the bar").inc(n as u64),
         Progress::Made => bar.lock().expect("the bar").finish_and_clear(),
-        _ => {}
     };
     let built = dataset::build(&options, &progress)?;
     let (manifest, make_s) = (&built.manifest, built.make_seconds);
