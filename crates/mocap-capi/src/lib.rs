@@ -42,7 +42,7 @@ assert!(message.contains("/no/such/take.c3d"), "{message}");
 #![deny(missing_docs)]
 
 use mocap_core::{LengthUnit, MarkerTake, Motion, Skeleton};
-use mocap_formats::{Format, ReadOptions, Scene, WriteOptions};
+use mocap_formats::{Format, ReadOptions, WriteOptions};
 use mocap_solver::capture::{Model, SolveOptions, SolverKind};
 use mocap_solver::inference::ModelError;
 use std::cell::RefCell;
@@ -382,8 +382,8 @@ pub unsafe extern "C" fn mocap_take_from_arrays(
         // SAFETY: non-NULL, `n * 3` floats (the caller's contract).
         let xyz = if n > 0 { unsafe { std::slice::from_raw_parts(xyz, n * 3) } } else { &[] };
         // SAFETY: NULL or `n` bytes (the caller's contract).
-        let valid: Option<Vec<bool>> =
-            (!valid.is_null()).then(|| unsafe { std::slice::from_raw_parts(valid, n) }.iter().map(|&v| v != 0).collect());
+        let valid: Option<Vec<bool>> = (!valid.is_null())
+            .then(|| unsafe { std::slice::from_raw_parts(valid, n) }.iter().map(|&v| v != 0).collect());
         let take = MarkerTake::from_flat(frame_rate, names, frames, xyz, valid.as_deref())
             .map_err(|e| Failure::new(MocapStatus::InvalidArgument, e))?;
         into_out(out_take, new_take(take));
@@ -491,7 +491,7 @@ pub unsafe extern "C" fn mocap_take_save(take: *const MocapTake, path: *const c_
         let take = &unsafe { handle(take, "take") }?.take;
         // SAFETY: the caller's contract.
         let path = unsafe { path_arg(path, "path") }?;
-        if !matches!(Format::from_path(&path), Some(Format::C3d | Format::Trc)) {
+        if !Format::from_path(&path).is_some_and(Format::is_marker_format) {
             return Err(Failure::new(
                 MocapStatus::InvalidArgument,
                 format!("{}: takes are saved as .c3d or .trc", path.display()),
@@ -591,17 +591,7 @@ pub unsafe extern "C" fn mocap_solve(
         // SAFETY: the caller's contract.
         let take = unsafe { handle(take, "take") }?;
         let solved = solver.model.solve_capture(&take.take, &SolveOptions::default()).map_err(model_failure)?;
-        let mut warnings = Vec::new();
-        if !solved.missing.is_empty() {
-            warnings.push(format!("no {} in the capture (solved as occluded)", solved.missing.join(", ")));
-        }
-        if !solved.ignored.is_empty() {
-            warnings.push(format!(
-                "ignored {} point(s) the model does not know: {}",
-                solved.ignored.len(),
-                solved.ignored.join(", ")
-            ));
-        }
+        let warnings = solved.warnings();
         let clean = solved.clean_markers(&take.take).map_err(model_failure)?;
         let result = MocapResult {
             joint_names: c_strings(solved.skeleton.joints.iter().map(|j| &j.name)),
@@ -899,26 +889,23 @@ pub unsafe extern "C" fn mocap_result_save(result: *const MocapResult, path: *co
         let r = unsafe { result_ref(result) }?;
         // SAFETY: the caller's contract.
         let path = unsafe { path_arg(path, "path") }?;
-        let options = WriteOptions::default();
-        let written = match Format::from_path(&path) {
-            Some(format @ (Format::Bvh | Format::Fbx | Format::Glb | Format::Gltf)) => {
-                let markers = if format == Format::Bvh { None } else { r.input.as_deref() };
-                let scene = Scene { skeleton: Some((&r.skeleton, &r.motion)), markers };
-                mocap_formats::write(&scene, &path, &options)
-            }
-            Some(Format::C3d | Format::Trc) => {
-                mocap_formats::write_markers(&r.clean_markers, &path, &options).map(|_warnings| ())
-            }
-            _ => {
-                return Err(Failure::new(
-                    MocapStatus::InvalidArgument,
-                    format!(
-                        "{}: save as .bvh, .fbx, .glb, .gltf (animation) or .c3d, .trc (clean markers)",
-                        path.display()
-                    ),
-                ));
-            }
-        };
+        if !Format::from_path(&path).is_some_and(|f| f.is_animation_format() || f.is_marker_format()) {
+            return Err(Failure::new(
+                MocapStatus::InvalidArgument,
+                format!(
+                    "{}: save as .bvh, .fbx, .glb, .gltf (animation) or .c3d, .trc (clean markers)",
+                    path.display()
+                ),
+            ));
+        }
+        let written = mocap_formats::write_solve(
+            &r.skeleton,
+            &r.motion,
+            r.input.as_deref(),
+            &r.clean_markers,
+            &path,
+            &WriteOptions::default(),
+        );
         written.map_err(|e| format_failure(&path, e))
     })
 }

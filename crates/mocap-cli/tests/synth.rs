@@ -262,7 +262,7 @@ fn synth_says_what_is_wrong() {
     std::fs::write(&config, r#"{"sigma_o": 0.2, "gaps": {"ocupancy": 0.1}}"#).unwrap();
     let r = mocap(&["synth", "--motions", e, "--out", o, "--config", config.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&r.stderr);
-    assert!(stderr.contains("unknown corruption setting `gaps.ocupancy`"), "{stderr}");
+    assert!(stderr.contains("not a corruption config: unknown field `ocupancy`"), "{stderr}");
     let r = mocap(&["synth", "--motions", e, "--out", o, "--split", "0.5,0.5"]);
     assert!(String::from_utf8_lossy(&r.stderr).contains("expected 3 numbers"));
 }

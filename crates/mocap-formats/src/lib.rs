@@ -111,6 +111,11 @@ impl Format {
     pub fn is_marker_format(self) -> bool {
         matches!(self, Format::C3d | Format::Trc)
     }
+
+    /// Whether this format is written with an animated skeleton (what a solve becomes).
+    pub fn is_animation_format(self) -> bool {
+        matches!(self, Format::Bvh | Format::Fbx | Format::Glb | Format::Gltf)
+    }
 }
 
 /// The extensions [`Format::from_path`] knows, for messages.
@@ -241,6 +246,31 @@ pub fn write_with_warnings(scene: &Scene, path: &Path, options: &WriteOptions) -
             Err(Error::Unsupported { format, reason: "ASF/AMC is read, not written (write BVH)".into() })
         }
     }
+}
+
+/// Writes a solve by the path's extension, as every front end saves one: an animation
+/// format (.bvh, .fbx, .glb, .gltf) gets the skeleton animation, with the `captured`
+/// markers beside it where the format carries markers (FBX, glTF: to compare in a DCC); a
+/// marker format (.c3d, .trc) gets the `clean` markers.
+pub fn write_solve(
+    skeleton: &Skeleton,
+    motion: &Motion,
+    captured: Option<&MarkerTake>,
+    clean: &MarkerTake,
+    path: &Path,
+    options: &WriteOptions,
+) -> Result<(), Error> {
+    let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
+    if format.is_marker_format() {
+        return write_markers(clean, path, options).map(drop);
+    }
+    if !format.is_animation_format() {
+        return Err(Error::Unsupported {
+            format,
+            reason: "a solve is written as .bvh, .fbx, .glb, .gltf (animation) or .c3d, .trc (clean markers)".into(),
+        });
+    }
+    write(&Scene { skeleton: Some((skeleton, motion)), markers: captured }, path, options)
 }
 
 /// Reads a skeletal file, choosing the reader by extension: BVH (`.bvh`, `.bvh.gz`),

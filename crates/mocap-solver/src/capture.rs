@@ -15,8 +15,11 @@ use crate::inference::ModelError;
 pub use crate::interface::Solver;
 use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
+use glam::DVec3;
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
 use mocap_synth::markerset::{Influence, skin};
+use mocap_synth::retarget::retarget;
+use mocap_synth::rig::{JointMap, Rig};
 
 /// Which solver a model is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -126,6 +129,89 @@ impl SolvedCapture {
         }
         Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
     }
+
+    /// What a user should hear about this solve, one sentence each (every front end prints
+    /// or reports these): model markers the capture lacked, points the model ignored.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut warnings = Vec::new();
+        if !self.missing.is_empty() {
+            warnings.push(format!("no {} in the capture (solved as occluded)", self.missing.join(", ")));
+        }
+        if !self.ignored.is_empty() {
+            warnings.push(format!(
+                "ignored {} point(s) the model does not know: {}",
+                self.ignored.len(),
+                self.ignored.join(", ")
+            ));
+        }
+        warnings
+    }
+
+    /// The solve's joint position error against a ground-truth animation of the same take
+    /// (frame 0 on the capture's first frame): joints matched by name, an Acclaim (ASF)
+    /// skeleton first mapped onto `body24` as the training data are, the truth resampled to
+    /// the solve's rate; as is and after the one rigid transform (Horn) that best lines the
+    /// truth up with the solve over the whole take.
+    ///
+    /// # Errors
+    /// If the truth's joints neither match nor map onto the solve's, or nothing is shared.
+    pub fn error_against(&self, truth_skeleton: &Skeleton, truth_motion: &Motion) -> Result<TruthError, ModelError> {
+        let known = self.skeleton.joints.iter().filter(|j| truth_skeleton.index(&j.name).is_some()).count();
+        let (truth_skeleton, truth_motion) = if 2 * known < self.skeleton.joints.len() {
+            retarget(truth_skeleton, truth_motion, &JointMap::acclaim(), &Rig::body24()).map_err(|e| {
+                ModelError::Incompatible(format!("its joints are not the solver's and do not map onto body24: {e}"))
+            })?
+        } else {
+            (truth_skeleton.clone(), truth_motion.clone())
+        };
+        let truth_motion = if (truth_motion.frame_rate - self.motion.frame_rate).abs() > 1e-6 {
+            truth_motion.resampled(self.motion.frame_rate)
+        } else {
+            truth_motion
+        };
+        let pairs: Vec<(usize, usize)> = self
+            .skeleton
+            .joints
+            .iter()
+            .enumerate()
+            .filter_map(|(i, j)| truth_skeleton.index(&j.name).map(|t| (i, t)))
+            .collect();
+        let frames = truth_motion.frame_count().min(self.motion.frame_count());
+        if pairs.is_empty() || frames == 0 {
+            return Err(ModelError::Incompatible("no joints or frames in common with the solve".into()));
+        }
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for f in 0..frames {
+            let o = self.motion.world_positions(&self.skeleton, f);
+            let t = truth_motion.world_positions(&truth_skeleton, f);
+            for &(i, k) in &pairs {
+                ours.push(o[i].as_dvec3());
+                theirs.push(t[k].as_dvec3());
+            }
+        }
+        let mean = |v: &[DVec3]| v.iter().sum::<DVec3>() / v.len() as f64;
+        let (co, ct) = (mean(&ours), mean(&theirs));
+        let truth_onto_ours: Vec<(DVec3, DVec3)> = theirs.iter().copied().zip(ours.iter().copied()).collect();
+        let (rotation, _) = mocap_core::rigid::rigid_fit(&truth_onto_ours);
+        let n = ours.len() as f64;
+        let jpe_mm = 1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(*t)).sum::<f64>() / n;
+        let aligned_mm =
+            1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(rotation * (*t - ct) + co)).sum::<f64>() / n;
+        Ok(TruthError { jpe_mm, aligned_mm, joints: pairs.len(), frames })
+    }
+}
+
+/// How far a solve is from a ground truth ([`SolvedCapture::error_against`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TruthError {
+    /// Mean joint position error, millimetres, as solved.
+    pub jpe_mm: f64,
+    /// The same after one rigid alignment of the whole take.
+    pub aligned_mm: f64,
+    /// Joints compared.
+    pub joints: usize,
+    /// Frames compared.
+    pub frames: usize,
 }
 
 /// A solve's clean markers, with the confidence in each.

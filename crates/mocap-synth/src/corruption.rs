@@ -91,7 +91,7 @@ pub mod kind {
 /// plus moderate amounts of the other kinds; [`CorruptionConfig::holden`] is Holden's
 /// function alone. Missing fields in a serialised config take their default.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CorruptionConfig {
     /// Holden's σ_o: the per-frame occlusion probability is min(|α_o|, 2σ_o) with
     /// α_o ~ N(0, σ_o). At most 0.5. Default 0.1.
@@ -129,7 +129,7 @@ pub struct CorruptionConfig {
 /// Contiguous occlusion gaps: each marker alternates between visible runs and gaps, gap
 /// lengths drawn from measured statistics.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GapConfig {
     /// Whether gaps are made at all. Default true.
     pub enabled: bool,
@@ -153,6 +153,7 @@ pub struct GapConfig {
 /// In every frame outside an event, a new one starts with probability `rate / frame_rate`;
 /// its length is uniform in frames between `min_s` and `max_s` seconds (at least one frame).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Events {
     /// Events per second (0: none).
     pub rate: f32,
@@ -166,7 +167,7 @@ pub struct Events {
 /// others). The paper's protocols: Fig. 11(a) sets `sigma_s` alone; the released
 /// MoCap-Solver training data corresponds to every field `Some(0.0)`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ReferenceOverrides {
     /// Replaces [`CorruptionConfig::sigma_o`].
     pub sigma_o: Option<f32>,

@@ -6,10 +6,9 @@
 use super::print_warnings;
 use anyhow::{Context, bail};
 use clap::Args;
-use mocap_formats::{Format, ReadOptions, Scene, WriteOptions};
+use mocap_core::MarkerTake;
+use mocap_formats::{Format, ReadOptions, WriteOptions};
 use mocap_solver::capture::{CleanMarkers, Model, SolveOptions, SolvedCapture, SolverKind};
-use mocap_synth::retarget::retarget;
-use mocap_synth::rig::{JointMap, Rig};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -63,8 +62,7 @@ fn parse_solver(s: &str) -> Result<SolverKind, String> {
 }
 
 pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
-    let format = Format::from_path(&args.output);
-    if !matches!(format, Some(Format::Bvh | Format::Fbx | Format::Glb | Format::Gltf)) {
+    if !Format::from_path(&args.output).is_some_and(Format::is_animation_format) {
         bail!("{}: solve writes an animated skeleton: use .bvh, .fbx, .glb or .gltf", args.output.display());
     }
     for out in [Some(&args.output), args.markers_out.as_ref(), args.report.as_ref(), args.picture.as_ref()]
@@ -76,7 +74,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         }
     }
     if let Some(m) = &args.markers_out
-        && !matches!(Format::from_path(m), Some(Format::C3d | Format::Trc))
+        && !Format::from_path(m).is_some_and(Format::is_marker_format)
     {
         bail!("{}: clean markers are written as .c3d or .trc", m.display());
     }
@@ -90,31 +88,29 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     let solved = model
         .solve_capture(&file.take, &SolveOptions { smoothing: !args.no_smoothing })
         .with_context(|| format!("{}: cannot solve", args.input.display()))?;
-    if !quiet && !solved.missing.is_empty() {
-        eprintln!(
-            "mocap: warning: {}: no {} in the capture (solved as occluded)",
-            args.input.display(),
-            solved.missing.join(", ")
-        );
+    if !quiet {
+        for warning in solved.warnings() {
+            eprintln!("mocap: warning: {}: {warning}", args.input.display());
+        }
     }
-    if !quiet && !solved.ignored.is_empty() {
-        eprintln!(
-            "mocap: warning: {}: ignored {} point(s) the model does not know: {}",
-            args.input.display(),
-            solved.ignored.len(),
-            solved.ignored.join(", ")
-        );
-    }
-    let markers = (format != Some(Format::Bvh)).then_some(&file.take);
-    let scene = Scene { skeleton: Some((&solved.skeleton, &solved.motion)), markers };
-    mocap_formats::write(&scene, &args.output, &WriteOptions::default())
-        .with_context(|| format!("{}: cannot write", args.output.display()))?;
     // Clean markers are as large as the capture: made only when asked for.
     let clean =
         (args.markers_out.is_some() || args.report.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
+    let write = |path: &Path, clean: &MarkerTake| {
+        mocap_formats::write_solve(
+            &solved.skeleton,
+            &solved.motion,
+            Some(&file.take),
+            clean,
+            path,
+            &WriteOptions::default(),
+        )
+        .with_context(|| format!("{}: cannot write", path.display()))
+    };
+    // The output is an animation format (checked above): it never holds clean markers.
+    write(&args.output, &file.take)?;
     if let (Some(path), Some(clean)) = (&args.markers_out, &clean) {
-        mocap_formats::write_markers(&clean.take, path, &WriteOptions::default())
-            .with_context(|| format!("{}: cannot write", path.display()))?;
+        write(path, &clean.take)?;
     }
     if let (Some(path), Some(clean)) = (&args.report, &clean) {
         let json = serde_json::to_string_pretty(&report(&args.input, &solved, clean)).expect("a report serialises");
@@ -145,7 +141,14 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         )?;
     }
     if let Some(truth) = &args.truth {
-        let e = truth_error(truth, args.truth_skeleton.as_deref(), &solved, &options)?;
+        let (truth_skeleton, truth_motion) = match &args.truth_skeleton {
+            Some(asf) => mocap_formats::read_amc(truth, asf, &options).map(|f| (f.skeleton, f.motion)),
+            None => mocap_formats::read_skeletal(truth, &options).map(|f| (f.skeleton, f.motion)),
+        }
+        .map_err(|e| super::with_path(e, truth))?;
+        let e = solved
+            .error_against(&truth_skeleton, &truth_motion)
+            .with_context(|| format!("{}: cannot be compared with the solve", truth.display()))?;
         println!(
             "JPE {:.1} mm against {} ({} joints, {} frames); {:.1} mm after one rigid alignment",
             e.jpe_mm,
@@ -156,76 +159,6 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// How far a solve is from a ground truth.
-struct TruthError {
-    jpe_mm: f64,
-    aligned_mm: f64,
-    joints: usize,
-    frames: usize,
-}
-
-/// The mean joint position error (mm) of the solve against a ground-truth animation, over
-/// the joints both name and the frames both have, as is and after the rigid transform that
-/// best lines the truth up with the solve over the whole take (Horn).
-fn truth_error(
-    path: &Path,
-    skeleton: Option<&Path>,
-    solved: &SolvedCapture,
-    options: &ReadOptions,
-) -> anyhow::Result<TruthError> {
-    let (mut truth_skeleton, mut truth_motion) = match skeleton {
-        Some(asf) => {
-            let f = mocap_formats::read_amc(path, asf, options).map_err(|e| super::with_path(e, path))?;
-            (f.skeleton, f.motion)
-        }
-        None => {
-            let f = mocap_formats::read_skeletal(path, options).map_err(|e| super::with_path(e, path))?;
-            (f.skeleton, f.motion)
-        }
-    };
-    let known = solved.skeleton.joints.iter().filter(|j| truth_skeleton.index(&j.name).is_some()).count();
-    if 2 * known < solved.skeleton.joints.len() {
-        // An Acclaim (ASF) skeleton: mapped onto body24 as the training data are.
-        let (s, m) =
-            retarget(&truth_skeleton, &truth_motion, &JointMap::acclaim(), &Rig::body24()).with_context(|| {
-                format!("{}: its joints are not the solver's and do not map onto body24", path.display())
-            })?;
-        (truth_skeleton, truth_motion) = (s, m);
-    }
-    if (truth_motion.frame_rate - solved.motion.frame_rate).abs() > 1e-6 {
-        truth_motion = truth_motion.resampled(solved.motion.frame_rate);
-    }
-    let pairs: Vec<(usize, usize)> = solved
-        .skeleton
-        .joints
-        .iter()
-        .enumerate()
-        .filter_map(|(i, j)| truth_skeleton.index(&j.name).map(|t| (i, t)))
-        .collect();
-    let frames = truth_motion.frame_count().min(solved.motion.frame_count());
-    if pairs.is_empty() || frames == 0 {
-        bail!("{}: no joints or frames in common with the solve", path.display());
-    }
-    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
-    for f in 0..frames {
-        let o = solved.motion.world_positions(&solved.skeleton, f);
-        let t = truth_motion.world_positions(&truth_skeleton, f);
-        for &(i, k) in &pairs {
-            ours.push(o[i].as_dvec3());
-            theirs.push(t[k].as_dvec3());
-        }
-    }
-    let mean = |v: &[glam::DVec3]| v.iter().sum::<glam::DVec3>() / v.len() as f64;
-    let (co, ct) = (mean(&ours), mean(&theirs));
-    let truth_onto_ours: Vec<(glam::DVec3, glam::DVec3)> = theirs.iter().copied().zip(ours.iter().copied()).collect();
-    let (rotation, _) = mocap_core::rigid::rigid_fit(&truth_onto_ours);
-    let n = ours.len() as f64;
-    let jpe_mm = 1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(*t)).sum::<f64>() / n;
-    let aligned_mm =
-        1000.0 * ours.iter().zip(&theirs).map(|(o, t)| o.distance(rotation * (*t - ct) + co)).sum::<f64>() / n;
-    Ok(TruthError { jpe_mm, aligned_mm, joints: pairs.len(), frames })
 }
 
 /// What `--report` writes.

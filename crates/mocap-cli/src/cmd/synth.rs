@@ -4,7 +4,7 @@
 
 use super::progress_bar;
 use crate::dataset::{self, DatasetOptions, Progress};
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::Args;
 use indicatif::ProgressBar;
 use mocap_synth::corruption::{CorruptionConfig, Events};
@@ -262,30 +262,11 @@ impl CorruptionArgs {
     }
 }
 
-/// Reads a corruption config, refusing settings it does not know (a misspelt one would
-/// otherwise silently take its default).
+/// Reads a corruption config; a setting it does not know is an error (serde's
+/// `deny_unknown_fields`), since a misspelt one would otherwise silently take its default.
 fn read_corruption_file(path: &Path) -> anyhow::Result<CorruptionConfig> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}", path.display()))?;
-    let config: CorruptionConfig = serde_json::from_value(value.clone())
-        .with_context(|| format!("{}: not a corruption config", path.display()))?;
-    let known = serde_json::to_value(&config)?;
-    if let Some(key) = unknown_key(&value, &known, "") {
-        bail!("{}: unknown corruption setting `{key}`", path.display());
-    }
-    Ok(config)
-}
-
-/// The first key path of `value` that `known` lacks.
-fn unknown_key(value: &serde_json::Value, known: &serde_json::Value, at: &str) -> Option<String> {
-    let (serde_json::Value::Object(v), serde_json::Value::Object(k)) = (value, known) else { return None };
-    v.iter().find_map(|(key, sub)| {
-        let path = if at.is_empty() { key.clone() } else { format!("{at}.{key}") };
-        match k.get(key) {
-            None => Some(path),
-            Some(known) => unknown_key(sub, known, &path),
-        }
-    })
+    serde_json::from_str(&text).with_context(|| format!("{}: not a corruption config", path.display()))
 }
 
 impl SynthArgs {
