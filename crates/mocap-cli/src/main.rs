@@ -171,8 +171,43 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("mocap: error: {e:#}");
+            eprintln!("mocap: error: {}", one_line(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes in one line, each said once: a formats error names its file
+/// and the OS error it wraps, so a cause the line already holds is left out, and a cause
+/// that starts by naming what the line already named keeps only the rest.
+fn one_line(e: &anyhow::Error) -> String {
+    let mut line = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if line.contains(&text) {
+            continue;
+        }
+        let text = match text.split_once(": ") {
+            Some((head, rest)) if line.contains(&format!("{head}: ")) => rest.to_string(),
+            _ => text,
+        };
+        if !line.is_empty() {
+            line.push_str(": ");
+        }
+        line.push_str(&text);
+    }
+    line
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn errors_say_each_cause_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "No such file");
+        let e = anyhow::Error::new(mocap_formats::Error::Io { path: Some("/x/a.glb".into()), source: io })
+            .context("/x/a.glb: cannot write");
+        assert_eq!(super::one_line(&e), "/x/a.glb: cannot write: No such file");
+        let e = anyhow::anyhow!("bad value").context("a.json: not a corruption config");
+        assert_eq!(super::one_line(&e), "a.json: not a corruption config: bad value");
     }
 }
