@@ -321,30 +321,14 @@ fn resolve_layout(
         }
         None => 0,
     };
-    let mut analog_rate_param = float(ps, "ANALOG", "RATE").filter(|r| r.is_finite() && *r > 0.0).map(decimal);
+    let analog_rate_param = float(ps, "ANALOG", "RATE")
+        .filter(|r| r.is_finite() && *r > 0.0)
+        .map(|r| if frame_rate > 0.0 { whole_analog_rate(decimal(r), frame_rate, w) } else { decimal(r) });
     let samples_per_frame = if channels == 0 {
         0
     } else if let Some(ar) = analog_rate_param.filter(|_| frame_rate > 0.0) {
-        let ratio = ar / frame_rate;
-        if (ratio - ratio.round()).abs() > 1e-3 && ratio >= 1.0 {
-            // A rate that is no whole multiple of the point rate cannot be what the data
-            // holds: whole samples per frame are stored. EVaRT writes ANALOG:RATE 1000 at
-            // 60 Hz over 16 samples a frame (c3dorg_s11_evart.c3d; its header says 17, and
-            // only 16 put every point of its 243 frames where the markers are), so the
-            // whole part is taken, as ezc3d does.
-            let whole = ratio.floor();
-            w.push(
-                0,
-                format!(
-                    "ANALOG:RATE {ar} Hz is not a whole multiple of the point rate {frame_rate} Hz; reading {whole} \
-                     analog samples per frame ({} Hz)",
-                    whole * frame_rate
-                ),
-            );
-            analog_rate_param = Some(whole * frame_rate);
-        }
         // A corrupt rate could ask for billions of samples per frame; C3D counts them in 16 bits.
-        (analog_rate_param.unwrap_or(ar) / frame_rate).round().clamp(1.0, 65535.0) as usize
+        (ar / frame_rate).round().clamp(1.0, 65535.0) as usize
     } else if header.analog_samples_per_frame > 0 {
         header.analog_samples_per_frame as usize
     } else {
@@ -424,6 +408,27 @@ fn resolve_layout(
         layout.frames = available;
     }
     Ok(layout)
+}
+
+/// `ANALOG:RATE` as a whole multiple of the point rate, as the data is stored. A rate that
+/// is none cannot be what the file holds: EVaRT writes 1000 Hz at 60 Hz over 16 samples a
+/// frame (c3dorg_s11_evart.c3d; its header says 17, and only 16 put every point of its 243
+/// frames where the markers are), so the whole part is taken, as ezc3d does, with a warning.
+fn whole_analog_rate(rate: f64, frame_rate: f64, w: &mut Warnings) -> f64 {
+    let ratio = rate / frame_rate;
+    if (ratio - ratio.round()).abs() <= 1e-3 || ratio < 1.0 {
+        return rate;
+    }
+    let whole = ratio.floor() * frame_rate;
+    w.push(
+        0,
+        format!(
+            "ANALOG:RATE {rate} Hz is not a whole multiple of the point rate {frame_rate} Hz; reading {} analog \
+             samples per frame ({whole} Hz)",
+            ratio.floor()
+        ),
+    );
+    whole
 }
 
 fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, take: &mut MarkerTake) {
