@@ -119,6 +119,49 @@ impl SolvedCapture {
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
+        self.check_capture(capture)?;
+        Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
+    }
+
+    /// How far the solved markers are from the captured ones, frame by frame and marker by
+    /// marker (where the capture has them): what says where a solve failed.
+    ///
+    /// # Errors
+    /// If `capture` has other frames or labels than the take that was solved.
+    pub fn residuals(&self, capture: &MarkerTake) -> Result<Residuals, ModelError> {
+        self.check_capture(capture)?;
+        let n = capture.labels.len();
+        let matched: Vec<(usize, usize)> =
+            self.columns.iter().enumerate().filter_map(|(m, c)| c.map(|c| (m, c))).collect();
+        let mut per_marker: Vec<Vec<f32>> = vec![Vec::new(); matched.len()];
+        let mut per_frame = vec![f32::NAN; capture.frames];
+        for (f, mean) in per_frame.iter_mut().enumerate() {
+            let world = self.motion.world_transforms(&self.skeleton, f);
+            let (mut sum, mut count) = (0.0f32, 0usize);
+            for (k, &(marker, column)) in matched.iter().enumerate() {
+                let i = f * n + column;
+                if capture.valid[i] {
+                    let d = capture.positions[i].distance(skin(&self.configuration[marker], &world));
+                    per_marker[k].push(d);
+                    sum += d;
+                    count += 1;
+                }
+            }
+            if count > 0 {
+                *mean = sum / count as f32;
+            }
+        }
+        let mut all: Vec<f32> = per_marker.iter().flatten().copied().collect();
+        let (median, p95) = (quantile(&mut all, 0.5), quantile(&mut all, 0.95));
+        let per_marker = matched
+            .iter()
+            .zip(&mut per_marker)
+            .map(|(&(marker, _), d)| (self.model_markers[marker].clone(), quantile(d, 0.5)))
+            .collect();
+        Ok(Residuals { per_frame, per_marker_median: per_marker, median, p95 })
+    }
+
+    fn check_capture(&self, capture: &MarkerTake) -> Result<(), ModelError> {
         let solved = self.motion.frame_count();
         if capture.frames != solved || self.columns.iter().flatten().any(|&c| c >= capture.labels.len()) {
             return Err(ModelError::Incompatible(format!(
@@ -127,7 +170,7 @@ impl SolvedCapture {
                 capture.labels.len()
             )));
         }
-        Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
+        Ok(())
     }
 
     /// What a user should hear about this solve, one sentence each (every front end prints
@@ -212,6 +255,94 @@ pub struct TruthError {
     pub joints: usize,
     /// Frames compared.
     pub frames: usize,
+}
+
+/// A frame whose mean residual is above this (metres) is one the solve did not explain.
+pub const FLAG_RESIDUAL: f32 = 0.030;
+
+/// How far a solve's markers are from the captured ones ([`SolvedCapture::residuals`]),
+/// metres, over the markers the solve placed and the frames the capture has them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Residuals {
+    /// Per frame, the mean over the markers the capture has there (NaN where it has none).
+    pub per_frame: Vec<f32>,
+    /// Per matched model marker (name), its median over the take (NaN if never seen).
+    pub per_marker_median: Vec<(String, f32)>,
+    /// Median over every marker and frame.
+    pub median: f32,
+    /// 95th percentile over every marker and frame.
+    pub p95: f32,
+}
+
+impl Residuals {
+    /// Runs of frames (first and last index, from 0) whose mean residual is over
+    /// `threshold` metres.
+    pub fn frames_over(&self, threshold: f32) -> Vec<(usize, usize)> {
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for (f, &r) in self.per_frame.iter().enumerate() {
+            if r > threshold {
+                match runs.last_mut() {
+                    Some(run) if run.1 + 1 == f => run.1 = f,
+                    _ => runs.push((f, f)),
+                }
+            }
+        }
+        runs
+    }
+
+    /// The share of frames whose mean residual is over `threshold` metres.
+    pub fn share_over(&self, threshold: f32) -> f32 {
+        let over = self.per_frame.iter().filter(|&&r| r > threshold).count();
+        over as f32 / self.per_frame.len().max(1) as f32
+    }
+
+    /// The matched marker with the largest median residual.
+    pub fn worst_marker(&self) -> Option<(&str, f32)> {
+        self.per_marker_median
+            .iter()
+            .filter(|(_, r)| r.is_finite())
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(name, r)| (name.as_str(), *r))
+    }
+
+    /// One sentence for a user: the median, the worst marker, and the frames over
+    /// [`FLAG_RESIDUAL`] as ranges (frame 0 is the capture's first).
+    pub fn summary(&self) -> String {
+        let mut s = format!("residual median {:.1} mm", 1000.0 * self.median);
+        if let Some((name, r)) = self.worst_marker() {
+            s += &format!(", worst marker {name} {:.1} mm", 1000.0 * r);
+        }
+        let runs = self.frames_over(FLAG_RESIDUAL);
+        if runs.is_empty() {
+            s += &format!("; no frame over {:.0} mm", 1000.0 * FLAG_RESIDUAL);
+        } else {
+            const SHOWN: usize = 8;
+            let mut listed: Vec<String> = runs
+                .iter()
+                .take(SHOWN)
+                .map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") })
+                .collect();
+            if runs.len() > SHOWN {
+                listed.push(format!("and {} more runs", runs.len() - SHOWN));
+            }
+            s += &format!(
+                "; {:.1}% of frames over {:.0} mm (frames from 0: {})",
+                100.0 * self.share_over(FLAG_RESIDUAL),
+                1000.0 * FLAG_RESIDUAL,
+                listed.join(", ")
+            );
+        }
+        s
+    }
+}
+
+/// The `q` quantile of `values` (reordered; NaN if empty).
+fn quantile(values: &mut [f32], q: f32) -> f32 {
+    if values.is_empty() {
+        return f32::NAN;
+    }
+    let k = ((values.len() - 1) as f32 * q).round() as usize;
+    *values.select_nth_unstable_by(k, f32::total_cmp).1
 }
 
 /// A solve's clean markers, with the confidence in each.
@@ -419,6 +550,24 @@ fn clean_markers(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn residual_runs_and_summary() {
+        let r = Residuals {
+            per_frame: vec![0.01, 0.04, 0.05, f32::NAN, 0.02, 0.031],
+            per_marker_median: vec![("A".into(), 0.002), ("B".into(), 0.02), ("C".into(), f32::NAN)],
+            median: 0.004,
+            p95: 0.05,
+        };
+        assert_eq!(r.frames_over(FLAG_RESIDUAL), vec![(1, 2), (5, 5)]);
+        assert!((r.share_over(FLAG_RESIDUAL) - 0.5).abs() < 1e-6);
+        assert_eq!(r.worst_marker(), Some(("B", 0.02)));
+        assert_eq!(
+            r.summary(),
+            "residual median 4.0 mm, worst marker B 20.0 mm; 50.0% of frames over 30 mm (frames from 0: 1-2, 5)"
+        );
+        assert_eq!(quantile(&mut [3.0, 1.0, 2.0], 0.5), 2.0);
+    }
 
     #[test]
     fn labels_match_without_case_or_subject() {

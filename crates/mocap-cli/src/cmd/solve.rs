@@ -8,7 +8,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use mocap_core::MarkerTake;
 use mocap_formats::{Format, ReadOptions, WriteOptions};
-use mocap_solver::capture::{CleanMarkers, Model, SolveOptions, SolvedCapture, SolverKind};
+use mocap_solver::capture::{CleanMarkers, FLAG_RESIDUAL, Model, Residuals, SolveOptions, SolvedCapture, SolverKind};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -33,7 +33,8 @@ pub struct SolveArgs {
     /// position.
     #[arg(long, value_name = "FILE")]
     pub markers_out: Option<PathBuf>,
-    /// Also write a JSON report: per-marker confidence, the estimated bone lengths and
+    /// Also write a JSON report: residuals (per frame, per marker, the frame ranges over 30
+    /// mm), per-marker confidence, the estimated bone lengths and
     /// marker offsets, the markers the input lacked and the points it ignored.
     #[arg(long, value_name = "FILE.json")]
     pub report: Option<PathBuf>,
@@ -93,6 +94,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
             eprintln!("mocap: warning: {}: {warning}", args.input.display());
         }
     }
+    let residuals = solved.residuals(&file.take)?;
     // Clean markers are as large as the capture: made only when asked for.
     let clean =
         (args.markers_out.is_some() || args.report.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
@@ -113,7 +115,8 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         write(path, &clean.take)?;
     }
     if let (Some(path), Some(clean)) = (&args.report, &clean) {
-        let json = serde_json::to_string_pretty(&report(&args.input, &solved, clean)).expect("a report serialises");
+        let json = serde_json::to_string_pretty(&report(&args.input, &solved, clean, &residuals))
+            .expect("a report serialises");
         mocap_formats::write_atomically(path, |out| {
             use std::io::Write;
             out.write_all(json.as_bytes()).map_err(mocap_formats::Error::from)
@@ -130,6 +133,8 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
             solved.model_markers.len(),
             args.output.display()
         );
+        let kind = if residuals.frames_over(FLAG_RESIDUAL).is_empty() { "" } else { "mocap: warning: " };
+        eprintln!("{kind}{}: {}", args.input.display(), residuals.summary());
     }
     if let Some(path) = &args.picture {
         crate::plot::solve_picture(
@@ -162,7 +167,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 /// What `--report` writes.
-fn report(input: &Path, solved: &SolvedCapture, clean: &CleanMarkers) -> serde_json::Value {
+fn report(input: &Path, solved: &SolvedCapture, clean: &CleanMarkers, residuals: &Residuals) -> serde_json::Value {
     let confidence = clean.mean_confidence();
     let labels = &clean.take.labels;
     let joint_names: Vec<&str> = solved.skeleton.joints.iter().map(|j| j.name.as_str()).collect();
@@ -190,6 +195,19 @@ fn report(input: &Path, solved: &SolvedCapture, clean: &CleanMarkers) -> serde_j
         "bone_lengths_m": solved.bone_lengths().into_iter()
             .map(|(name, length)| (name, serde_json::json!(length)))
             .collect::<serde_json::Map<String, serde_json::Value>>(),
+        "residual_m": {
+            "median": residuals.median,
+            "p95": residuals.p95,
+            "per_marker_median": residuals.per_marker_median.iter()
+                .map(|(name, r)| (name.clone(), serde_json::json!(r)))
+                .collect::<serde_json::Map<String, serde_json::Value>>(),
+            "flag_threshold": FLAG_RESIDUAL,
+            "share_of_frames_over": residuals.share_over(FLAG_RESIDUAL),
+            "frames_over": residuals.frames_over(FLAG_RESIDUAL).iter()
+                .map(|&(first, last)| serde_json::json!({ "first": first, "last": last }))
+                .collect::<Vec<_>>(),
+            "per_frame": &residuals.per_frame,
+        },
         "confidence": {
             "labels": labels,
             "per_frame": clean.confidence.chunks(labels.len().max(1)).collect::<Vec<_>>(),
