@@ -28,6 +28,7 @@ assert_eq!(mocap_core::split_subject(&take.labels[0]), (Some("Male"), "LFWT"));
 */
 #![deny(missing_docs)]
 
+pub mod orient;
 pub mod params;
 pub mod resample;
 pub mod rigid;
@@ -36,6 +37,7 @@ pub mod take;
 pub mod units;
 
 pub use glam::{Quat, Vec3};
+pub use orient::{Declaration, Declared};
 pub use params::{ParamData, Parameter, ParameterGroup, Parameters};
 pub use skeleton::{Joint, Motion, Skeleton};
 pub use take::{Analog, AnalogChannel, Event, MarkerTake, split_subject};

@@ -37,6 +37,7 @@ impl MarkerTake {
         out.descriptions = self.descriptions.clone();
         out.events = self.events.clone();
         out.source = self.source;
+        out.declared = self.declared;
         out.parameters = self.parameters.clone();
         for f in 0..frames {
             let (i, a) = source(f, self.frame_rate, rate, self.frame_count());

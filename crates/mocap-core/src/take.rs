@@ -1,6 +1,7 @@
 //! A marker take: labelled 3D marker trajectories with validity, residuals, analog
 //! channels and events, as optical capture systems record them.
 
+use crate::orient::Declared;
 use crate::params::Parameters;
 use crate::units::Conventions;
 use glam::Vec3;
@@ -42,6 +43,10 @@ pub struct MarkerTake {
     /// The unit and axes the source file stored coordinates in; writers use it as their
     /// default so a round trip keeps the file's convention.
     pub source: Conventions,
+    /// How `source` came about, per convention: declared by the file, fixed by its format,
+    /// assumed by the reader, given by the caller or the user. [`crate::orient::body_assumption`]
+    /// reads it to know what the labelled body may overrule.
+    pub declared: Declared,
     /// The file's raw parameter groups, kept so that rewriting a C3D loses nothing.
     pub parameters: Parameters,
 }
@@ -115,6 +120,7 @@ impl MarkerTake {
             analog: Analog::default(),
             events: Vec::new(),
             source: Conventions { unit: crate::units::LengthUnit::Millimetre, up: crate::units::UpAxis::Z },
+            declared: Declared::default(),
             parameters: Parameters::default(),
         }
     }
