@@ -591,7 +591,7 @@ pub unsafe extern "C" fn mocap_solve(
         // SAFETY: the caller's contract.
         let take = unsafe { handle(take, "take") }?;
         let solved = solver.model.solve_capture(&take.take, &SolveOptions::default()).map_err(model_failure)?;
-        let mut warnings = Vec::new();
+        let mut warnings = solved.assumption_warnings().to_vec();
         if !solved.missing.is_empty() {
             warnings.push(format!("no {} in the capture (solved as occluded)", solved.missing.join(", ")));
         }
@@ -610,7 +610,10 @@ pub unsafe extern "C" fn mocap_solve(
             skeleton: solved.skeleton,
             motion: solved.motion,
             clean_markers: clean.take,
-            input: Some(Arc::clone(&take.take)),
+            input: Some(match &solved.assumed {
+                Some(a) => Arc::new(take.take.assumed(a)),
+                None => Arc::clone(&take.take),
+            }),
         };
         into_out(out_result, result);
         Ok(())

@@ -131,6 +131,19 @@ pub struct ReadOptions {
     pub up: Option<UpAxis>,
 }
 
+/// How a reader records one convention: the user's override, else what the file states,
+/// else the reader's default.
+pub(crate) fn declaration(user: bool, stated: bool) -> mocap_core::Declaration {
+    use mocap_core::Declaration;
+    if user {
+        Declaration::User
+    } else if stated {
+        Declaration::File
+    } else {
+        Declaration::Assumed
+    }
+}
+
 /// How to write a file.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct WriteOptions {

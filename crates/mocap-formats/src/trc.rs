@@ -25,8 +25,8 @@
 //! never in exponent notation), and leaves blank cells for markers not measured. The
 //! first header line names no file, since the writer does not know one.
 
-use crate::{Error, Format, MarkerFile, ReadOptions, Warnings, WriteOptions, put};
-use mocap_core::{Conventions, LengthUnit, MarkerTake, UpAxis, Vec3};
+use crate::{Error, Format, MarkerFile, ReadOptions, Warnings, WriteOptions, declaration, put};
+use mocap_core::{Conventions, Declaration, Declared, LengthUnit, MarkerTake, UpAxis, Vec3};
 use std::io::Write;
 
 /// The header keys, in the order OpenSim writes them.
@@ -113,6 +113,12 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     take.residuals = vec![0.0; n];
     take.camera_masks = vec![0; n];
     take.source = source;
+    let stated = header.units_text.as_deref().and_then(LengthUnit::parse_lenient).is_some();
+    take.declared = Declared {
+        unit: declaration(options.unit.is_some(), stated),
+        // TRC has no axis field: Y up is the format's convention.
+        up: if options.up.is_some() { Declaration::User } else { Declaration::Format },
+    };
     Ok(MarkerFile { take, declared_units: header.units_text, warnings, storage: None })
 }
 

@@ -15,7 +15,9 @@ use crate::inference::ModelError;
 pub use crate::interface::Solver;
 use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
+use mocap_core::orient::{Assumption, body_assumption};
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
+use std::borrow::Cow;
 use mocap_synth::markerset::{Influence, skin};
 
 /// Which solver a model is.
@@ -97,9 +99,24 @@ pub struct SolvedCapture {
     pub ignored: Vec<String>,
     /// The model's marker names, in its order.
     pub model_markers: Vec<String>,
+    /// What the labelled body overruled in the capture's declared (or undeclared) up axis
+    /// and unit ([`mocap_core::orient::body_assumption`]): the capture was turned and scaled
+    /// by it before solving, so the solve is in that frame. Its warnings are for the user.
+    pub assumed: Option<Assumption>,
 }
 
 impl SolvedCapture {
+    /// The capture as it was solved: with [`SolvedCapture::assumed`] applied (turned upright,
+    /// rescaled), else as given. Show or write this beside the solve so they line up.
+    pub fn oriented<'a>(&self, capture: &'a MarkerTake) -> Cow<'a, MarkerTake> {
+        oriented(capture, self.assumed.as_ref())
+    }
+
+    /// The warnings of [`SolvedCapture::assumed`] (none when the capture's conventions stood).
+    pub fn assumption_warnings(&self) -> &[String] {
+        self.assumed.as_ref().map_or(&[], |a| a.warnings.as_slice())
+    }
+
     /// Each bone's length (joint name, metres), the root excluded.
     pub fn bone_lengths(&self) -> Vec<(String, f32)> {
         self.skeleton
@@ -116,6 +133,7 @@ impl SolvedCapture {
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
+        let capture = &*self.oriented(capture);
         let solved = self.motion.frame_count();
         if capture.frames != solved || self.columns.iter().flatten().any(|&c| c >= capture.labels.len()) {
             return Err(ModelError::Incompatible(format!(
@@ -218,10 +236,15 @@ impl Model {
                 take.frames, take.frame_rate
             )));
         }
+        // Axes and units from the body where the file does not declare them or the body
+        // contradicts them; the user's --up/--units (Declaration::User) always stand.
+        let assumed = body_assumption(take);
+        let oriented = oriented(take, assumed.as_ref());
+        let take = &*oriented;
         let rate = self.frame_rate();
         let resample = (take.frame_rate - rate).abs() > 1e-6;
         let at_rate =
-            if resample { std::borrow::Cow::Owned(take.resampled(rate)) } else { std::borrow::Cow::Borrowed(take) };
+            if resample { Cow::Owned(take.resampled(rate)) } else { Cow::Borrowed(take) };
         let (markers, valid) = gather(&at_rate, &labels.columns);
         drop(at_rate);
         let (skeleton, motion, configuration) = self.solver().solve_animation(markers, valid, options)?;
@@ -237,7 +260,15 @@ impl Model {
             missing: labels.missing,
             ignored: labels.ignored,
             model_markers: names.to_vec(),
+            assumed,
         })
+    }
+}
+
+fn oriented<'a>(take: &'a MarkerTake, assumed: Option<&Assumption>) -> Cow<'a, MarkerTake> {
+    match assumed {
+        Some(a) => Cow::Owned(take.assumed(a)),
+        None => Cow::Borrowed(take),
     }
 }
 

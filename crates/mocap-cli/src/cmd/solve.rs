@@ -90,6 +90,13 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     let solved = model
         .solve_capture(&file.take, &SolveOptions { smoothing: !args.no_smoothing })
         .with_context(|| format!("{}: cannot solve", args.input.display()))?;
+    if !quiet {
+        for w in solved.assumption_warnings() {
+            eprintln!("mocap: warning: {}: {w}", args.input.display());
+        }
+    }
+    // The capture as solved (turned upright, rescaled, where the body overruled the file).
+    let input = solved.oriented(&file.take);
     if !quiet && !solved.missing.is_empty() {
         eprintln!(
             "mocap: warning: {}: no {} in the capture (solved as occluded)",
@@ -105,7 +112,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
             solved.ignored.join(", ")
         );
     }
-    let markers = (format != Some(Format::Bvh)).then_some(&file.take);
+    let markers = (format != Some(Format::Bvh)).then_some(&*input);
     let scene = Scene { skeleton: Some((&solved.skeleton, &solved.motion)), markers };
     mocap_formats::write(&scene, &args.output, &WriteOptions::default())
         .with_context(|| format!("{}: cannot write", args.output.display()))?;
@@ -138,7 +145,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(path) = &args.picture {
         crate::plot::solve_picture(
             path,
-            &file.take,
+            &input,
             &solved.skeleton,
             &solved.motion,
             &args.input.display().to_string(),

@@ -3,8 +3,8 @@
 use super::header::{BLOCK, Header, MAGIC};
 use super::params;
 use super::processor::Processor;
-use crate::{Error, Format, MarkerFile, ReadOptions, Warnings};
-use mocap_core::{Analog, AnalogChannel, Conventions, Event, LengthUnit, MarkerTake, Parameters, UpAxis, Vec3};
+use crate::{Error, Format, MarkerFile, ReadOptions, Warnings, declaration};
+use mocap_core::{Analog, AnalogChannel, Conventions, Declared, Event, LengthUnit, MarkerTake, Parameters, UpAxis, Vec3};
 use rayon::prelude::*;
 
 /// Frames decoded per parallel task: large enough to amortise scheduling, small enough
@@ -139,6 +139,11 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     take.first_frame = layout.first_frame;
     take.descriptions = padded(concatenated_strings(&parameters, "POINT", "DESCRIPTIONS"), layout.points, String::new);
     take.source = source;
+    let y_screen = strings(&parameters, "POINT", "Y_SCREEN").into_iter().next().unwrap_or_default();
+    take.declared = Declared {
+        unit: declaration(options.unit.is_some(), declared_units.as_deref().and_then(LengthUnit::parse_lenient).is_some()),
+        up: declaration(options.up.is_some(), y_screen.trim_start_matches(['+', '-']).parse::<UpAxis>().is_ok()),
+    };
     // Past the end only when no frame has any bytes: then nothing is read from it.
     let data = bytes.get(layout.data_offset..).unwrap_or_default();
     decode_points(data, &layout, processor, source, &mut take);
