@@ -382,8 +382,8 @@ pub unsafe extern "C" fn mocap_take_from_arrays(
         // SAFETY: non-NULL, `n * 3` floats (the caller's contract).
         let xyz = if n > 0 { unsafe { std::slice::from_raw_parts(xyz, n * 3) } } else { &[] };
         // SAFETY: NULL or `n` bytes (the caller's contract).
-        let valid: Option<Vec<bool>> =
-            (!valid.is_null()).then(|| unsafe { std::slice::from_raw_parts(valid, n) }.iter().map(|&v| v != 0).collect());
+        let valid: Option<Vec<bool>> = (!valid.is_null())
+            .then(|| unsafe { std::slice::from_raw_parts(valid, n) }.iter().map(|&v| v != 0).collect());
         let take = MarkerTake::from_flat(frame_rate, names, frames, xyz, valid.as_deref())
             .map_err(|e| Failure::new(MocapStatus::InvalidArgument, e))?;
         into_out(out_take, new_take(take));

@@ -41,10 +41,8 @@ fn a_y_up_capture_that_declares_no_axes_is_solved_upright_with_a_warning() {
     let run = mocap(&["solve", input.to_str().unwrap(), out.to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "{stderr}");
-    let warning = stderr
-        .lines()
-        .find(|l| l.contains(BODY_WARNING))
-        .unwrap_or_else(|| panic!("no axes warning in:\n{stderr}"));
+    let warning =
+        stderr.lines().find(|l| l.contains(BODY_WARNING)).unwrap_or_else(|| panic!("no axes warning in:\n{stderr}"));
     assert!(warning.starts_with("mocap: warning: "), "{warning}");
     assert!(warning.contains("declares no axes; the labelled body says Y is up"), "{warning}");
     assert!(warning.ends_with("solved with Y up (override with --up)"), "{warning}");

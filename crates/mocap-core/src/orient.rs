@@ -456,7 +456,11 @@ mod tests {
         let declared = Declared { unit: Declaration::File, up: Declaration::File };
         assert_eq!(body_assumption(&body(SignedAxis::PosZ, 1.0, declared)), None);
         let a = body_assumption(&body(SignedAxis::NegZ, 1.0, declared)).expect("head below feet");
-        assert!(a.warnings[0].starts_with("declares Z up; the labelled body says -Z is up instead"), "{:?}", a.warnings);
+        assert!(
+            a.warnings[0].starts_with("declares Z up; the labelled body says -Z is up instead"),
+            "{:?}",
+            a.warnings
+        );
         // The user's word stands, whatever the body says.
         let user = Declared { unit: Declaration::User, up: Declaration::User };
         assert_eq!(body_assumption(&body(SignedAxis::NegY, 1000.0, user)), None);

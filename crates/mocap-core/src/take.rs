@@ -140,7 +140,8 @@ impl MarkerTake {
             return Err(format!("frame_rate {frame_rate} is not positive"));
         }
         let markers = labels.len();
-        let n = frames.checked_mul(markers).ok_or_else(|| format!("{frames} frames x {markers} markers is too large"))?;
+        let n =
+            frames.checked_mul(markers).ok_or_else(|| format!("{frames} frames x {markers} markers is too large"))?;
         if xyz.len() != n * 3 {
             return Err(format!("xyz holds {} floats, {frames} frames x {markers} markers need {}", xyz.len(), n * 3));
         }

@@ -20,7 +20,14 @@ fn main() {
                     match infer_body_axes(t, is_head_label, is_foot_label) {
                         Some(b) => println!(
                             "{arg}: read as {} {} up ({:?}/{:?}); body: {} up (clarity {:.2}, {} frames), {:.3} m feet to head",
-                            t.source.unit, t.source.up, t.declared.unit, t.declared.up, b.up, b.clarity, b.frames, b.height
+                            t.source.unit,
+                            t.source.up,
+                            t.declared.unit,
+                            t.declared.up,
+                            b.up,
+                            b.clarity,
+                            b.frames,
+                            b.height
                         ),
                         None => println!("{arg}: no frame with both head and foot markers"),
                     }
@@ -46,7 +53,10 @@ fn main() {
                         (p[head] - p[0]).normalize_or_zero().z >= cos
                     })
                     .count();
-                println!("{arg}: {upright} of {frames} frames upright ({:.1}%)", 100.0 * upright as f64 / frames.max(1) as f64);
+                println!(
+                    "{arg}: {upright} of {frames} frames upright ({:.1}%)",
+                    100.0 * upright as f64 / frames.max(1) as f64
+                );
             }
             Err(e) => println!("{arg}: {e}"),
         }

@@ -17,8 +17,8 @@ use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
 use mocap_core::orient::{Assumption, body_assumption};
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
-use std::borrow::Cow;
 use mocap_synth::markerset::{Influence, skin};
+use std::borrow::Cow;
 
 /// Which solver a model is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -243,8 +243,7 @@ impl Model {
         let take = &*oriented;
         let rate = self.frame_rate();
         let resample = (take.frame_rate - rate).abs() > 1e-6;
-        let at_rate =
-            if resample { Cow::Owned(take.resampled(rate)) } else { Cow::Borrowed(take) };
+        let at_rate = if resample { Cow::Owned(take.resampled(rate)) } else { Cow::Borrowed(take) };
         let (markers, valid) = gather(&at_rate, &labels.columns);
         drop(at_rate);
         let (skeleton, motion, configuration) = self.solver().solve_animation(markers, valid, options)?;

@@ -143,13 +143,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     if let Some(path) = &args.picture {
-        crate::plot::solve_picture(
-            path,
-            &input,
-            &solved.skeleton,
-            &solved.motion,
-            &args.input.display().to_string(),
-        )?;
+        crate::plot::solve_picture(path, &input, &solved.skeleton, &solved.motion, &args.input.display().to_string())?;
     }
     if let Some(truth) = &args.truth {
         let e = truth_error(truth, args.truth_skeleton.as_deref(), &solved, &options)?;

@@ -4,7 +4,9 @@ use super::header::{BLOCK, Header, MAGIC};
 use super::params;
 use super::processor::Processor;
 use crate::{Error, Format, MarkerFile, ReadOptions, Warnings, declaration};
-use mocap_core::{Analog, AnalogChannel, Conventions, Declared, Event, LengthUnit, MarkerTake, Parameters, UpAxis, Vec3};
+use mocap_core::{
+    Analog, AnalogChannel, Conventions, Declared, Event, LengthUnit, MarkerTake, Parameters, UpAxis, Vec3,
+};
 use rayon::prelude::*;
 
 /// Frames decoded per parallel task: large enough to amortise scheduling, small enough
@@ -141,7 +143,10 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     take.source = source;
     let y_screen = strings(&parameters, "POINT", "Y_SCREEN").into_iter().next().unwrap_or_default();
     take.declared = Declared {
-        unit: declaration(options.unit.is_some(), declared_units.as_deref().and_then(LengthUnit::parse_lenient).is_some()),
+        unit: declaration(
+            options.unit.is_some(),
+            declared_units.as_deref().and_then(LengthUnit::parse_lenient).is_some(),
+        ),
         up: declaration(options.up.is_some(), y_screen.trim_start_matches(['+', '-']).parse::<UpAxis>().is_ok()),
     };
     // Past the end only when no frame has any bytes: then nothing is read from it.
