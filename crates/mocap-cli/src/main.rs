@@ -108,10 +108,12 @@ enum Command {
 /// Overrides for what the input file declares.
 #[derive(Args, Debug, Clone, Copy)]
 pub struct InputConventions {
-    /// Length unit the input's coordinates are in, whatever it declares [mm, cm, m, in, acclaim].
+    /// Length unit the input's coordinates are in, whatever it declares (and, for solve,
+    /// whatever the labelled body's size suggests) [mm, cm, m, in, acclaim].
     #[arg(long, value_name = "UNIT")]
     pub units: Option<LengthUnit>,
-    /// Axis that points up in the input, whatever it declares [x, y, z].
+    /// Axis that points up in the input, whatever it declares (and, for solve, whatever the
+    /// labelled body suggests) [x, y, z].
     #[arg(long, value_name = "AXIS")]
     pub up: Option<UpAxis>,
 }
