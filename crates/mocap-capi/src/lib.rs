@@ -600,7 +600,10 @@ pub unsafe extern "C" fn mocap_solve(
             skeleton: solved.skeleton,
             motion: solved.motion,
             clean_markers: clean.take,
-            input: Some(Arc::clone(&take.take)),
+            input: Some(match &solved.assumed {
+                Some(a) => Arc::new(take.take.assumed(a)),
+                None => Arc::clone(&take.take),
+            }),
         };
         into_out(out_result, result);
         Ok(())

@@ -16,10 +16,12 @@ pub use crate::interface::Solver;
 use crate::registration::marker_reliability;
 use crate::solver::MocapSolverModel;
 use glam::DVec3;
+use mocap_core::orient::{Assumption, body_assumption};
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3, split_subject};
 use mocap_synth::markerset::{Influence, skin};
 use mocap_synth::retarget::retarget;
 use mocap_synth::rig::{JointMap, Rig};
+use std::borrow::Cow;
 
 /// Which solver a model is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -100,9 +102,24 @@ pub struct SolvedCapture {
     pub ignored: Vec<String>,
     /// The model's marker names, in its order.
     pub model_markers: Vec<String>,
+    /// What the labelled body overruled in the capture's declared (or undeclared) up axis
+    /// and unit ([`mocap_core::orient::body_assumption`]): the capture was turned and scaled
+    /// by it before solving, so the solve is in that frame. Its warnings are for the user.
+    pub assumed: Option<Assumption>,
 }
 
 impl SolvedCapture {
+    /// The capture as it was solved: with [`SolvedCapture::assumed`] applied (turned upright,
+    /// rescaled), else as given. Show or write this beside the solve so they line up.
+    pub fn oriented<'a>(&self, capture: &'a MarkerTake) -> Cow<'a, MarkerTake> {
+        oriented(capture, self.assumed.as_ref())
+    }
+
+    /// The warnings of [`SolvedCapture::assumed`] (none when the capture's conventions stood).
+    pub fn assumption_warnings(&self) -> &[String] {
+        self.assumed.as_ref().map_or(&[], |a| a.warnings.as_slice())
+    }
+
     /// Each bone's length (joint name, metres), the root excluded.
     pub fn bone_lengths(&self) -> Vec<(String, f32)> {
         self.skeleton
@@ -119,6 +136,7 @@ impl SolvedCapture {
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
+        let capture = &*self.oriented(capture);
         self.check_capture(capture)?;
         Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
     }
@@ -129,6 +147,7 @@ impl SolvedCapture {
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn residuals(&self, capture: &MarkerTake) -> Result<Residuals, ModelError> {
+        let capture = &*self.oriented(capture);
         self.check_capture(capture)?;
         let n = capture.labels.len();
         let matched: Vec<(usize, usize)> =
@@ -174,9 +193,10 @@ impl SolvedCapture {
     }
 
     /// What a user should hear about this solve, one sentence each (every front end prints
-    /// or reports these): model markers the capture lacked, points the model ignored.
+    /// or reports these): what the body overruled in the capture's axes or unit, model
+    /// markers the capture lacked, points the model ignored.
     pub fn warnings(&self) -> Vec<String> {
-        let mut warnings = Vec::new();
+        let mut warnings = self.assumption_warnings().to_vec();
         if !self.missing.is_empty() {
             warnings.push(format!("no {} in the capture (solved as occluded)", self.missing.join(", ")));
         }
@@ -435,10 +455,14 @@ impl Model {
                 take.frames, take.frame_rate
             )));
         }
+        // Axes and units from the body where the file does not declare them or the body
+        // contradicts them; the user's --up/--units (Declaration::User) always stand.
+        let assumed = body_assumption(take);
+        let oriented = oriented(take, assumed.as_ref());
+        let take = &*oriented;
         let rate = self.frame_rate();
         let resample = (take.frame_rate - rate).abs() > 1e-6;
-        let at_rate =
-            if resample { std::borrow::Cow::Owned(take.resampled(rate)) } else { std::borrow::Cow::Borrowed(take) };
+        let at_rate = if resample { Cow::Owned(take.resampled(rate)) } else { Cow::Borrowed(take) };
         let (markers, valid) = gather(&at_rate, &labels.columns);
         drop(at_rate);
         let (skeleton, motion, configuration) = self.solver().solve_animation(markers, valid, options)?;
@@ -454,7 +478,15 @@ impl Model {
             missing: labels.missing,
             ignored: labels.ignored,
             model_markers: names.to_vec(),
+            assumed,
         })
+    }
+}
+
+fn oriented<'a>(take: &'a MarkerTake, assumed: Option<&Assumption>) -> Cow<'a, MarkerTake> {
+    match assumed {
+        Some(a) => Cow::Owned(take.assumed(a)),
+        None => Cow::Borrowed(take),
     }
 }
 

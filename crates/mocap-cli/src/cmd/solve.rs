@@ -95,6 +95,8 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         }
     }
     let residuals = solved.residuals(&file.take)?;
+    // The capture as solved (turned upright, rescaled, where the body overruled the file).
+    let input = solved.oriented(&file.take);
     // Clean markers are as large as the capture: made only when asked for.
     let clean =
         (args.markers_out.is_some() || args.report.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
@@ -102,7 +104,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         mocap_formats::write_solve(
             &solved.skeleton,
             &solved.motion,
-            Some(&file.take),
+            Some(&input),
             clean,
             path,
             &WriteOptions::default(),
@@ -110,7 +112,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         .with_context(|| format!("{}: cannot write", path.display()))
     };
     // The output is an animation format (checked above): it never holds clean markers.
-    write(&args.output, &file.take)?;
+    write(&args.output, &input)?;
     if let (Some(path), Some(clean)) = (&args.markers_out, &clean) {
         write(path, &clean.take)?;
     }
@@ -137,13 +139,7 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
         eprintln!("{kind}{}: {}", args.input.display(), residuals.summary());
     }
     if let Some(path) = &args.picture {
-        crate::plot::solve_picture(
-            path,
-            &file.take,
-            &solved.skeleton,
-            &solved.motion,
-            &args.input.display().to_string(),
-        )?;
+        crate::plot::solve_picture(path, &input, &solved.skeleton, &solved.motion, &args.input.display().to_string())?;
     }
     if let Some(truth) = &args.truth {
         let (truth_skeleton, truth_motion) = match &args.truth_skeleton {
