@@ -32,6 +32,8 @@ use glam::{DMat3, DVec3, Mat3, Quat, Vec3};
 use mocap_synth::markerset::{Influence, skin};
 use nalgebra::{DMatrix, DVector};
 
+mod hard;
+
 /// How the per-frame fit runs.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Refinement {
@@ -186,6 +188,19 @@ pub fn refine_take(
         return;
     }
     let (j, m) = (body.parents.len(), body.configuration.len());
+    let (plans, pattern, pose_prior) = fit_parts(body, settings);
+    let fit = FramePlan { plans: &plans, pattern: &pattern, pose_prior: &pose_prior };
+    local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
+        let cells = f * m..(f + 1) * m;
+        refine_frame(body, &fit, local, root, &markers[cells.clone()], &valid[cells], settings);
+    });
+}
+
+/// What every frame's fit of a take shares, worked out once: per marker its unknowns, the
+/// system's sparsity and the pose prior's terms (empty: none).
+#[allow(clippy::type_complexity)]
+fn fit_parts(body: &Body, settings: &Refinement) -> (Vec<MarkerPlan>, BlockPattern, Vec<Option<(Quat, DMat3)>>) {
+    let j = body.parents.len();
     let chains = body.chains();
     let movers: Vec<MarkerJoints> = body.configuration.iter().map(|c| MarkerJoints::new(c, &chains)).collect();
     let pattern = body.fit_pattern(&movers);
@@ -194,11 +209,7 @@ pub fn refine_take(
         Some(prior) if settings.pose_prior > 0.0 && prior.joints.len() == j => prior.terms(),
         _ => Vec::new(),
     };
-    let fit = FramePlan { plans: &plans, pattern: &pattern, pose_prior: &pose_prior };
-    local.par_chunks_mut(j).zip(root.par_iter_mut()).enumerate().for_each(|(f, (local, root))| {
-        let cells = f * m..(f + 1) * m;
-        refine_frame(body, &fit, local, root, &markers[cells.clone()], &valid[cells], settings);
-    });
+    (plans, pattern, pose_prior)
 }
 
 /// Calibrates the take's body (`offsets` from each joint's parent and the marker
@@ -246,6 +257,7 @@ pub fn fit_take(
         let polish = Refinement { iterations: settings.polish_iterations, ..*settings };
         refine_take(&body, local, root, markers, valid, &polish);
     }
+    hard::resolve_hard_frames(&body, local, root, markers, valid, settings);
     (offsets, configuration)
 }
 
