@@ -4,8 +4,9 @@ Hard motion: frames the per-frame fit left far from their markers are solved aga
 Floor work, rolls, cartwheels and falls give the networks poses they never saw, and a
 Gauss-Newton fit started from a wrong pose (a body turned the wrong way, a leg on the wrong
 side) settles in the wrong minimum. After the take's fit, every frame's mean residual (the
-skinned markers against the captured ones, over the markers seen) is measured; a frame above
-[`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median is bad. Each run of bad frames is
+skinned markers against the captured ones, over the markers seen, each capped at the fit's
+cutoff so that a ghost or a mislabelled marker alone does not make a frame bad) is measured;
+a frame above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median is bad. Each run of bad frames is
 solved again from several starts, each followed by the same fit (more iterations), and a
 frame keeps whichever explains its markers best (the mean residual, each capped at the fit's
 cutoff so one ghost or mislabelled marker cannot decide):
@@ -88,7 +89,9 @@ fn trunk_markers(body: &Body) -> Vec<usize> {
     body.configuration
         .iter()
         .enumerate()
-        .filter(|(_, c)| c.iter().max_by(|a, b| a.weight.total_cmp(&b.weight)).is_some_and(|d| trunk.contains(&d.joint)))
+        .filter(|(_, c)| {
+            c.iter().max_by(|a, b| a.weight.total_cmp(&b.weight)).is_some_and(|d| trunk.contains(&d.joint))
+        })
         .map(|(i, _)| i)
         .collect()
 }
@@ -141,14 +144,14 @@ pub(crate) fn resolve_hard_frames(
         frame_residual(body, &local[f * j..(f + 1) * j], root[f], &markers[cells(f)], &valid[cells(f)], cap)
     };
     let scores: Vec<Option<(f32, f32)>> = (0..frames).into_par_iter().map(|f| score(local, root, f)).collect();
-    let mut means: Vec<f32> = scores.iter().flatten().map(|s| s.0).collect();
+    let mut means: Vec<f32> = scores.iter().flatten().map(|s| s.1).collect();
     if means.is_empty() {
         return;
     }
     let k = means.len() / 2;
     let median = *means.select_nth_unstable_by(k, f32::total_cmp).1;
     let threshold = BAD_FLOOR.max(BAD_RATIO * median);
-    let mut bad: Vec<bool> = scores.iter().map(|s| s.is_some_and(|s| s.0 > threshold)).collect();
+    let mut bad: Vec<bool> = scores.iter().map(|s| s.is_some_and(|s| s.1 > threshold)).collect();
     if !bad.contains(&true) {
         return;
     }
@@ -198,8 +201,10 @@ pub(crate) fn resolve_hard_frames(
                     }
                 }
                 // Carried in from the good frame before, then from the good frame after.
-                let passes: [(Option<usize>, Vec<usize>); 2] =
-                    [(a.checked_sub(1), (a..=b).collect()), ((b + 1 < frames).then_some(b + 1), (a..=b).rev().collect())];
+                let passes: [(Option<usize>, Vec<usize>); 2] = [
+                    (a.checked_sub(1), (a..=b).collect()),
+                    ((b + 1 < frames).then_some(b + 1), (a..=b).rev().collect()),
+                ];
                 for (neighbour, order) in passes {
                     let Some(neighbour) = neighbour else { continue };
                     let mut carried = pose(neighbour);
@@ -222,9 +227,9 @@ pub(crate) fn resolve_hard_frames(
                 root[f] = r;
             }
         }
-        for f in 0..frames {
-            if bad[f] {
-                bad[f] = score(local, root, f).is_some_and(|s| s.0 > threshold);
+        for (f, bad) in bad.iter_mut().enumerate() {
+            if *bad {
+                *bad = score(local, root, f).is_some_and(|s| s.1 > threshold);
             }
         }
     }
