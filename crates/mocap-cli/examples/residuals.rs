@@ -9,16 +9,8 @@
 //! `cargo run --release -p mocap-cli --example residuals -- FILE.c3d... [--frames OUT.tsv]`
 
 use mocap_formats::ReadOptions;
-use mocap_solver::capture::{Model, SolveOptions, SolverKind};
+use mocap_solver::capture::{FLAG_RESIDUAL, Model, SolveOptions, SolverKind};
 use std::time::Instant;
-
-fn median(mut v: Vec<f32>) -> f32 {
-    if v.is_empty() {
-        return f32::NAN;
-    }
-    let k = v.len() / 2;
-    *v.select_nth_unstable_by(k, f32::total_cmp).1
-}
 
 fn main() -> anyhow::Result<()> {
     let mut args: Vec<String> = std::env::args().skip(1).collect();
@@ -37,34 +29,9 @@ fn main() -> anyhow::Result<()> {
         let t = Instant::now();
         let solved = model.solve_capture(take, &SolveOptions::default())?;
         let seconds = t.elapsed().as_secs_f64();
-        let clean = solved.clean_markers(take)?;
-        let n = take.labels.len();
-        let columns: Vec<usize> = solved.columns.iter().flatten().copied().collect();
-        let mut frame_mean = Vec::with_capacity(take.frames);
-        let mut all = Vec::new();
-        let mut per_marker: Vec<Vec<f32>> = vec![Vec::new(); columns.len()];
-        for f in 0..take.frames {
-            let (mut sum, mut count) = (0.0f64, 0usize);
-            for (k, &c) in columns.iter().enumerate() {
-                let i = f * n + c;
-                if take.valid[i] {
-                    let r = clean.take.residuals[i];
-                    sum += f64::from(r);
-                    count += 1;
-                    all.push(r);
-                    per_marker[k].push(r);
-                }
-            }
-            frame_mean.push(if count > 0 { (sum / count as f64) as f32 } else { f32::NAN });
-        }
-        let over: Vec<usize> = (0..take.frames).filter(|&f| frame_mean[f] > 0.03).collect();
-        let mut ranges: Vec<(usize, usize)> = Vec::new();
-        for &f in &over {
-            match ranges.last_mut() {
-                Some((_, end)) if *end + 1 == f => *end = f,
-                _ => ranges.push((f, f)),
-            }
-        }
+        let residuals = solved.residuals(take)?;
+        let frame_mean = &residuals.per_frame;
+        let ranges = residuals.frames_over(FLAG_RESIDUAL);
         let ranges_text: Vec<String> = ranges
             .iter()
             .map(|&(a, b)| {
@@ -72,13 +39,13 @@ fn main() -> anyhow::Result<()> {
                 if a == b { format!("{a} ({:.0})", peak * 1e3) } else { format!("{a}-{b} ({:.0})", peak * 1e3) }
             })
             .collect();
-        let worst = per_marker.into_iter().map(median).filter(|m| m.is_finite()).fold(0.0f32, f32::max);
+        let worst = residuals.worst_marker().map_or(f32::NAN, |(_, r)| r);
         let name = std::path::Path::new(path).file_name().map_or(path.clone(), |s| s.to_string_lossy().into_owned());
         println!(
             "| {name} | {} | {:.1}% | {:.1} | {:.1} | {} | {seconds:.2} |",
             take.frames,
-            100.0 * over.len() as f64 / take.frames.max(1) as f64,
-            median(all) * 1e3,
+            100.0 * residuals.share_over(FLAG_RESIDUAL),
+            residuals.median * 1e3,
             worst * 1e3,
             if ranges_text.is_empty() { "-".to_string() } else { ranges_text.join(", ") },
         );
