@@ -94,6 +94,10 @@ def import_markers(context, filepath, units="AUTO", update_scene_fps=True, keyfr
     return parent
 
 
+# Custom property of a solved armature: its runs of frames over 30 mm mean residual.
+PROP_FLAGGED = "mocap_flagged_frames"
+
+
 def solve_markers(context, markers, model_path="", clean_markers=False, report=print):
     """Solves marker empties (a cloud's, or any with location keys) into a new armature with
     an action over the same frames; returns the armature object."""
@@ -121,6 +125,12 @@ def solve_markers(context, markers, model_path="", clean_markers=False, report=p
         progress.update(3)
         if data["cloud"] is not None:
             obj[scene.PROP_CLOUD + "_name"] = data["cloud"].name
+        # Where the solve did not explain its markers, in scene frames, for the panel.
+        obj[PROP_FLAGGED] = ", ".join(
+            "%g" % (data["start"] + a * data["step"]) if a == b
+            else "%g-%g" % (data["start"] + a * data["step"], data["start"] + b * data["step"])
+            for a, b in result.flagged_frames
+        )
         if clean_markers:
             clean = result.clean_markers()
             scene.build_marker_cloud(

@@ -2,7 +2,7 @@
 
 import bpy
 
-from .operators import MOCAP_OT_export, MOCAP_OT_import_markers, MOCAP_OT_solve_selected
+from .operators import PROP_FLAGGED, MOCAP_OT_export, MOCAP_OT_import_markers, MOCAP_OT_solve_selected
 
 
 class MOCAP_PT_main(bpy.types.Panel):
@@ -30,6 +30,16 @@ class MOCAP_PT_main(bpy.types.Panel):
         op = col.operator(MOCAP_OT_solve_selected.bl_idname, icon="ARMATURE_DATA")
         op.model_path = settings.model_path
         op.clean_markers = settings.clean_markers
+
+        obj = context.active_object
+        flagged = obj.get(PROP_FLAGGED) if obj is not None else None
+        if flagged is not None:
+            box = layout.box()
+            if flagged:
+                box.label(text="Frames over 30 mm residual:", icon="ERROR")
+                box.label(text=flagged)
+            else:
+                box.label(text="Every frame within 30 mm", icon="CHECKMARK")
 
         layout.operator(MOCAP_OT_export.bl_idname, icon="EXPORT")
 

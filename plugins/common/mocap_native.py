@@ -108,6 +108,9 @@ _SIGNATURES = {
     "mocap_result_local_translations": (ctypes.c_int, [ctypes.c_void_p, _c_float_p]),
     "mocap_result_root_translations": (ctypes.c_int, [ctypes.c_void_p, _c_float_p]),
     "mocap_result_clean_markers": (ctypes.c_int, [ctypes.c_void_p, _c_float_p]),
+    "mocap_result_frame_residuals": (ctypes.c_int, [ctypes.c_void_p, _c_float_p]),
+    "mocap_result_flagged_count": (_c_size, [ctypes.c_void_p]),
+    "mocap_result_flagged": (ctypes.c_int, [ctypes.c_void_p, _c_size, ctypes.POINTER(_c_size), ctypes.POINTER(_c_size)]),
     "mocap_result_save": (ctypes.c_int, [ctypes.c_void_p, _c_str]),
     "mocap_result_free": (None, [ctypes.c_void_p]),
 }
@@ -397,6 +400,22 @@ class Result(_Handle):
     def clean_markers(self):
         f, m = self.frame_count, self.marker_count
         return self._floats(f * m * 3, self.lib.dll.mocap_result_clean_markers, (f, m, 3))
+
+    def frame_residuals(self):
+        """Each frame's mean distance of the solved markers from the captured ones, metres
+        (NaN where none was captured)."""
+        f = self.frame_count
+        return self._floats(f, self.lib.dll.mocap_result_frame_residuals, (f,))
+
+    @property
+    def flagged_frames(self):
+        """Runs of frames (first, last; from 0) whose mean residual is over 30 mm."""
+        dll, runs = self.lib.dll, []
+        for i in range(dll.mocap_result_flagged_count(self.handle)):
+            first, last = _c_size(), _c_size()
+            self.lib.check(dll.mocap_result_flagged(self.handle, i, ctypes.byref(first), ctypes.byref(last)))
+            runs.append((first.value, last.value))
+        return runs
 
     def save(self, path):
         """Writes BVH/FBX/GLB/glTF (animation) or C3D/TRC (clean markers) by extension."""

@@ -86,6 +86,31 @@ def test_clean_markers_match_the_cli(solved, cli):
     assert diff < 1e-5
 
 
+def test_residuals_and_flagged_frames_match_the_cli_report(solved, native_dir, take_path, tmp_path):
+    import json
+    import subprocess
+
+    _, _, result = solved
+    report = str(tmp_path / "r.json")
+    subprocess.run([os.path.join(native_dir, "mocap"), "-q", "solve", take_path, str(tmp_path / "r.bvh"),
+                    "--report", report], check=True)
+    with open(report) as f:
+        cli = json.load(f)["residual_m"]
+    ours = result.frame_residuals()
+    theirs = np.array([np.nan if r is None else r for r in cli["per_frame"]], dtype=np.float32)
+    assert ours.shape == theirs.shape == (result.frame_count,)
+    assert np.array_equal(np.isnan(ours), np.isnan(theirs))
+    assert np.nanmax(np.abs(ours - theirs)) < 1e-6
+    assert result.flagged_frames == [(r["first"], r["last"]) for r in cli["frames_over"]]
+    # Every flagged run is over 30 mm and no unflagged frame is.
+    flagged = np.zeros(result.frame_count, bool)
+    for a, b in result.flagged_frames:
+        flagged[a:b + 1] = True
+    assert np.all(ours[flagged] > 0.03) and not np.any(ours[~flagged] > 0.03)
+    if result.flagged_frames:
+        assert any("over 30 mm" in w for w in result.warnings)
+
+
 def test_take_accessors_and_arrays_round_trip(lib, solved):
     take, solver, result = solved
     xyz, valid = take.positions()

@@ -270,6 +270,30 @@ const char *mocap_result_warning(const struct MocapResult *result, size_t index)
 // `result` is NULL or live; `out` is NULL or holds `joints * 3` floats.
 enum MocapStatus mocap_result_rest_positions(const struct MocapResult *result, float *out);
 
+// Fills `out` (`frames` floats) with each frame's mean residual: the distance of the
+// solved markers from the captured ones, metres (NaN where the take had none of them, and
+// for a result loaded from a file). What says where a solve failed.
+//
+// # Safety
+// `result` is NULL or live; `out` is NULL or holds `frames` floats.
+enum MocapStatus mocap_result_frame_residuals(const struct MocapResult *result, float *out);
+
+// Number of runs of frames whose mean residual is over 30 mm (the frames the solve did not
+// explain; 0 if `result` is NULL).
+//
+// # Safety
+// `result` is NULL or a live result.
+size_t mocap_result_flagged_count(const struct MocapResult *result);
+
+// Run `index` of frames over 30 mm: its first and last frame (from 0, inclusive).
+//
+// # Safety
+// `result` is NULL or live; `out_first` and `out_last` are NULL or writable.
+enum MocapStatus mocap_result_flagged(const struct MocapResult *result,
+                                      size_t index,
+                                      size_t *out_first,
+                                      size_t *out_last);
+
 // Fills `out` (`frames * joints * 3` floats) with every joint's world position in every
 // frame (forward kinematics of the local transforms).
 //

@@ -43,7 +43,7 @@ assert!(message.contains("/no/such/take.c3d"), "{message}");
 
 use mocap_core::{LengthUnit, MarkerTake, Motion, Skeleton};
 use mocap_formats::{Format, ReadOptions, WriteOptions};
-use mocap_solver::capture::{Model, SolveOptions, SolverKind};
+use mocap_solver::capture::{FLAG_RESIDUAL, Model, SolveOptions, SolverKind};
 use mocap_solver::inference::ModelError;
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char};
@@ -116,6 +116,11 @@ pub struct MocapResult {
     joint_names: Vec<CString>,
     marker_labels: Vec<CString>,
     warnings: Vec<CString>,
+    /// Per frame, the mean distance of the solved markers from the captured ones (metres;
+    /// NaN where none was captured, and for results loaded from files).
+    frame_residuals: Vec<f32>,
+    /// Runs of frames (first, last; from 0) whose mean residual is over `FLAG_RESIDUAL`.
+    flagged: Vec<(usize, usize)>,
 }
 
 // Plugins share one solver between threads (a DCC's UI and worker threads).
@@ -591,12 +596,19 @@ pub unsafe extern "C" fn mocap_solve(
         // SAFETY: the caller's contract.
         let take = unsafe { handle(take, "take") }?;
         let solved = solver.model.solve_capture(&take.take, &SolveOptions::default()).map_err(model_failure)?;
-        let warnings = solved.warnings();
+        let residuals = solved.residuals(&take.take).map_err(model_failure)?;
+        let flagged = residuals.frames_over(FLAG_RESIDUAL);
+        let mut warnings = solved.warnings();
+        if !flagged.is_empty() {
+            warnings.push(residuals.summary());
+        }
         let clean = solved.clean_markers(&take.take).map_err(model_failure)?;
         let result = MocapResult {
             joint_names: c_strings(solved.skeleton.joints.iter().map(|j| &j.name)),
             marker_labels: c_strings(&clean.take.labels),
             warnings: c_strings(&warnings),
+            frame_residuals: residuals.per_frame,
+            flagged,
             skeleton: solved.skeleton,
             motion: solved.motion,
             clean_markers: clean.take,
@@ -631,6 +643,8 @@ pub unsafe extern "C" fn mocap_result_load(path: *const c_char, out_result: *mut
             joint_names: c_strings(file.skeleton.joints.iter().map(|j| &j.name)),
             marker_labels: c_strings(&markers.labels),
             warnings: c_strings(file.warnings.iter().map(|w| w.to_string()).collect::<Vec<_>>().iter()),
+            frame_residuals: vec![f32::NAN; frames],
+            flagged: Vec::new(),
             skeleton: file.skeleton,
             motion: file.motion,
             clean_markers: markers,
@@ -773,6 +787,63 @@ pub unsafe extern "C" fn mocap_result_rest_positions(result: *const MocapResult,
         let out = unsafe { out_floats(out, rest.len() * 3, "out") }?;
         for (o, p) in out.chunks_exact_mut(3).zip(&rest) {
             o.copy_from_slice(&p.to_array());
+        }
+        Ok(())
+    })
+}
+
+/// Fills `out` (`frames` floats) with each frame's mean residual: the distance of the
+/// solved markers from the captured ones, metres (NaN where the take had none of them, and
+/// for a result loaded from a file). What says where a solve failed.
+///
+/// # Safety
+/// `result` is NULL or live; `out` is NULL or holds `frames` floats.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mocap_result_frame_residuals(result: *const MocapResult, out: *mut f32) -> MocapStatus {
+    status(|| {
+        // SAFETY: the caller's contract.
+        let r = unsafe { result_ref(result) }?;
+        // SAFETY: the caller's contract.
+        let out = unsafe { out_floats(out, r.frame_residuals.len(), "out") }?;
+        out.copy_from_slice(&r.frame_residuals);
+        Ok(())
+    })
+}
+
+/// Number of runs of frames whose mean residual is over 30 mm (the frames the solve did not
+/// explain; 0 if `result` is NULL).
+///
+/// # Safety
+/// `result` is NULL or a live result.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mocap_result_flagged_count(result: *const MocapResult) -> usize {
+    // SAFETY: the caller's contract.
+    value(0, || Ok(unsafe { result_ref(result) }?.flagged.len()))
+}
+
+/// Run `index` of frames over 30 mm: its first and last frame (from 0, inclusive).
+///
+/// # Safety
+/// `result` is NULL or live; `out_first` and `out_last` are NULL or writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mocap_result_flagged(
+    result: *const MocapResult,
+    index: usize,
+    out_first: *mut usize,
+    out_last: *mut usize,
+) -> MocapStatus {
+    status(|| {
+        // SAFETY: the caller's contract.
+        let r = unsafe { result_ref(result) }?;
+        index_check(index, r.flagged.len(), "index")?;
+        if out_first.is_null() || out_last.is_null() {
+            return Err(null(if out_first.is_null() { "out_first" } else { "out_last" }));
+        }
+        let (first, last) = r.flagged[index];
+        // SAFETY: non-NULL and writable (the caller's contract).
+        unsafe {
+            *out_first = first;
+            *out_last = last;
         }
         Ok(())
     })

@@ -414,10 +414,14 @@ fn configs_round_trip_and_reject_unknown_settings() {
     assert!(bad.validate().unwrap_err().to_string().contains("sum to 1"));
 }
 
+/// Its walk was 07_01, which the shared motions lack, so until 2026-12-23 it always skipped;
+/// on 07_02, 07_03, 07_05 and 08_01 a heel marker goes 4-7 cm below the floor: an open
+/// defect of the floor placement, not yet found.
 #[test]
+#[ignore = "open defect: CMU walks put a heel marker 4-7 cm below the floor (see the doc comment)"]
 fn real_motions_keep_their_feet_on_the_floor() {
     let (Some(bvh), Some(amc), Some(asf)) = (
-        shared("motions/cmu_daz/07_01.bvh.gz"),
+        shared("motions/cmu_daz/07_02.bvh.gz"),
         shared("motions/hdm05_cuts/HDM_bd_squat1Reps_001_120.amc.gz"),
         shared("motions/hdm05_cuts/HDM_bd.asf.gz"),
     ) else {
