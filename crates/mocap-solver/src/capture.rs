@@ -346,7 +346,8 @@ impl Residuals {
                 listed.push(format!("and {} more runs", runs.len() - SHOWN));
             }
             s += &format!(
-                "; {:.1}% of frames over {:.0} mm (frames from 0: {})",
+                "; {:.1}% of frames with a mean residual over {:.0} mm, a pose the solve missed or \
+                 mislabelled or ghost markers in the capture (frames from 0: {})",
                 100.0 * self.share_over(FLAG_RESIDUAL),
                 1000.0 * FLAG_RESIDUAL,
                 listed.join(", ")
@@ -596,7 +597,8 @@ mod tests {
         assert_eq!(r.worst_marker(), Some(("B", 0.02)));
         assert_eq!(
             r.summary(),
-            "residual median 4.0 mm, worst marker B 20.0 mm; 50.0% of frames over 30 mm (frames from 0: 1-2, 5)"
+            "residual median 4.0 mm, worst marker B 20.0 mm; 50.0% of frames with a mean residual over 30 mm, a \
+             pose the solve missed or mislabelled or ghost markers in the capture (frames from 0: 1-2, 5)"
         );
         assert_eq!(quantile(&mut [3.0, 1.0, 2.0], 0.5), 2.0);
     }
