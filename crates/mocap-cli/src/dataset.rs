@@ -520,19 +520,10 @@ mod tests {
 
     #[test]
     fn build_returns_the_manifest_it_writes_and_reports_progress() {
-        let Some(shared) = mocap_testdata::shared("motions") else { return };
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("motions");
-        for (from, to) in [
-            ("cmu_daz/09_01.bvh.gz", "cmu/09_01.bvh.gz"),
-            ("hdm05_cuts/HDM_bd_hopBothLegs1hops_005_120.amc.gz", "hdm05/HDM_bd_hopBothLegs1hops_005_120.amc.gz"),
-            ("hdm05_cuts/HDM_bd.asf.gz", "hdm05/HDM_bd.asf.gz"),
-            ("hdm05_cuts/HDM_dg_hopBothLegs1hops_026_120.amc.gz", "hdm05/HDM_dg_hopBothLegs1hops_026_120.amc.gz"),
-            ("hdm05_cuts/HDM_tr_rotateArmsBothBackward1Reps_015_120.amc.gz", "hdm05/HDM_tr_rotate_015_120.amc.gz"),
-        ] {
-            let to = dir.join(to);
-            std::fs::create_dir_all(to.parent().unwrap()).unwrap();
-            std::fs::copy(shared.join(from), to).unwrap();
+        if mocap_testdata::motion_library(&dir).is_none() {
+            return;
         }
         let out = tmp.path().join("out");
         let config = SynthConfig {
@@ -544,7 +535,7 @@ mod tests {
         };
         let options = DatasetOptions {
             // HDM05's dg actor, whose ASF is in testdata.
-            asf_dirs: vec![shared.join("../testdata/asf_amc")],
+            asf_dirs: vec![mocap_testdata::root().join("testdata/asf_amc")],
             preview: 1,
             marker_set_source: "builtin:cmu41".into(),
             ..DatasetOptions::new(dir.clone(), out.clone(), Rig::body24(), MarkerSet::cmu41(), config)

@@ -20,15 +20,7 @@ fn mocap(args: &[&str]) -> Output {
 fn upright_share(animation: &Path) -> f64 {
     let f = read_skeletal(animation, &ReadOptions::default()).unwrap();
     let head = f.skeleton.index("head").expect("a head joint");
-    let frames = f.motion.frame_count();
-    let cos = 60f32.to_radians().cos();
-    let upright = (0..frames)
-        .filter(|&i| {
-            let p = f.motion.world_positions(&f.skeleton, i);
-            (p[head] - p[0]).normalize_or_zero().z >= cos
-        })
-        .count();
-    upright as f64 / frames as f64
+    mocap_core::orient::upright_share(&f.skeleton, &f.motion, head)
 }
 
 const BODY_WARNING: &str = "the labelled body says";

@@ -27,23 +27,6 @@ fn mocap(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_mocap")).args(args).output().expect("run mocap")
 }
 
-/// A motions folder with a BVH, an AMC with its ASF, an AMC whose ASF is in another folder
-/// (HDM05's dg actor, whose ASF is in testdata), and an AMC with no ASF anywhere.
-fn motions(shared: &Path, dir: &Path) {
-    let m = shared.join("motions");
-    for (from, to) in [
-        ("cmu_daz/09_01.bvh.gz", "cmu/09_01.bvh.gz"),
-        ("hdm05_cuts/HDM_bd_hopBothLegs1hops_005_120.amc.gz", "hdm05/HDM_bd_hopBothLegs1hops_005_120.amc.gz"),
-        ("hdm05_cuts/HDM_bd.asf.gz", "hdm05/HDM_bd.asf.gz"),
-        ("hdm05_cuts/HDM_dg_hopBothLegs1hops_026_120.amc.gz", "hdm05/HDM_dg_hopBothLegs1hops_026_120.amc.gz"),
-        ("hdm05_cuts/HDM_tr_rotateArmsBothBackward1Reps_015_120.amc.gz", "hdm05/HDM_tr_rotate_015_120.amc.gz"),
-    ] {
-        let to = dir.join(to);
-        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
-        std::fs::copy(m.join(from), to).unwrap();
-    }
-}
-
 /// The arguments of one run; the seed puts a motion and subjects in every split.
 fn args<'a>(motions: &'a str, out: &'a str, asf_dir: &'a str) -> Vec<&'a str> {
     let split = "0.4,0.3,0.3";
@@ -87,7 +70,7 @@ fn synth_writes_shards_manifest_and_previews() {
     let Some(shared) = shared() else { return };
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("motions");
-    motions(&shared, &dir);
+    mocap_testdata::motion_library(&dir).expect("checked above");
     let out = tmp.path().join("out");
     let asf_dir = shared.join("testdata/asf_amc");
     let (d, o, a) = (dir.to_str().unwrap(), out.to_str().unwrap(), asf_dir.to_str().unwrap());

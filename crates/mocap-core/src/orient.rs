@@ -354,6 +354,20 @@ impl MarkerTake {
     }
 }
 
+/// The share of `motion`'s frames whose trunk (root joint to joint `head`, by forward
+/// kinematics) is within 60 degrees of +Z: how much of a solve stands upright.
+pub fn upright_share(skeleton: &crate::Skeleton, motion: &crate::Motion, head: usize) -> f64 {
+    let frames = motion.frame_count();
+    let cos = 60f32.to_radians().cos();
+    let upright = (0..frames)
+        .filter(|&i| {
+            let p = motion.world_positions(skeleton, i);
+            (p[head] - p[0]).normalize_or_zero().z >= cos
+        })
+        .count();
+    upright as f64 / frames.max(1) as f64
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

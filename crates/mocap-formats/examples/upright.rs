@@ -46,13 +46,8 @@ fn main() {
                     continue;
                 };
                 let frames = f.motion.frame_count();
-                let cos = 60f32.to_radians().cos();
-                let upright = (0..frames)
-                    .filter(|&i| {
-                        let p = f.motion.world_positions(&f.skeleton, i);
-                        (p[head] - p[0]).normalize_or_zero().z >= cos
-                    })
-                    .count();
+                let share = mocap_core::orient::upright_share(&f.skeleton, &f.motion, head);
+                let upright = (share * frames as f64).round() as usize;
                 println!(
                     "{arg}: {upright} of {frames} frames upright ({:.1}%)",
                     100.0 * upright as f64 / frames.max(1) as f64

@@ -59,3 +59,22 @@ pub fn files(dir: &Path, ext: &str) -> Vec<PathBuf> {
 pub fn name(p: &Path) -> String {
     p.file_name().unwrap().to_string_lossy().into_owned()
 }
+
+/// Fills `dir` with a small motion library from `<shared>/motions`, laid out as users keep
+/// one: a BVH, an AMC with its ASF, an AMC whose ASF is elsewhere (HDM05's dg actor, whose
+/// ASF is in testdata), and an AMC with no ASF anywhere. `None` (skipped) without the data.
+pub fn motion_library(dir: &Path) -> Option<()> {
+    let motions = shared("motions")?;
+    for (from, to) in [
+        ("cmu_daz/09_01.bvh.gz", "cmu/09_01.bvh.gz"),
+        ("hdm05_cuts/HDM_bd_hopBothLegs1hops_005_120.amc.gz", "hdm05/HDM_bd_hopBothLegs1hops_005_120.amc.gz"),
+        ("hdm05_cuts/HDM_bd.asf.gz", "hdm05/HDM_bd.asf.gz"),
+        ("hdm05_cuts/HDM_dg_hopBothLegs1hops_026_120.amc.gz", "hdm05/HDM_dg_hopBothLegs1hops_026_120.amc.gz"),
+        ("hdm05_cuts/HDM_tr_rotateArmsBothBackward1Reps_015_120.amc.gz", "hdm05/HDM_tr_rotate_015_120.amc.gz"),
+    ] {
+        let to = dir.join(to);
+        std::fs::create_dir_all(to.parent().unwrap()).unwrap();
+        std::fs::copy(motions.join(from), to).unwrap();
+    }
+    Some(())
+}
