@@ -431,7 +431,7 @@ fn whole_analog_rate(rate: f64, frame_rate: f64, w: &mut Warnings) -> f64 {
     }
     let whole = ratio.floor() * frame_rate;
     w.push(
-        0,
+        None,
         format!(
             "ANALOG:RATE {rate} Hz is not a whole multiple of the point rate {frame_rate} Hz; reading {} analog \
              samples per frame ({whole} Hz)",
