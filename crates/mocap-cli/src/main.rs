@@ -1,4 +1,5 @@
-//! The `mocap` command: a thin shell over `mocap-formats`, `mocap-synth` and `mocap-solver`.
+//! The `mocap` command: a thin shell over `mocap-formats`, `mocap-synth`, `mocap-solver` and
+//! `mocap-retarget`.
 //! Each subcommand lives in `cmd/`, rendering in `output.rs`; exit codes are decided here.
 
 mod cmd;
@@ -101,12 +102,29 @@ enum Command {
     /// The capture is solved at the model's rate and the animation resampled back to the
     /// capture's.
     #[command(after_help = "Examples:\n  \
-                            mocap solve formats-testdata/c3d/synthetic_cmu41_walk.c3d walk.bvh\n  \
+                            mocap solve formats-testdata/solve/synthetic_cmu41_martial_raw.c3d martial.bvh\n  \
                             mocap solve take.c3d take.fbx --model holden/\n  \
                             mocap solve take.trc take.glb --units mm\n  \
                             mocap solve pig.c3d pig.fbx --markerset plug-in-gait\n  \
                             mocap solve take.c3d take.fbx --markerset formats-testdata/suits/segments_only.json")]
     Solve(cmd::solve::SolveArgs),
+    /// Carry an animation onto the animator's own character (any skeleton we read).
+    ///
+    /// The character's bones are found by name (HumanIK/Mixamo, Unreal, Rigify, Character
+    /// Creator, Daz, Biped, CMU/Acclaim, SMPL, body24; --map for others) and its trunk from
+    /// where the limbs meet; each mapped bone's rest direction is aligned with the source's
+    /// (a T-pose and an A-pose character get the same motion), world rotations are carried
+    /// frame by frame, the root travels as far as leg length says, and feet that stand in
+    /// the source stand on the character (two-bone IK on the legs). No bone length changes.
+    /// The output keeps the character's joint names, hierarchy and rest pose; bones with
+    /// nothing to follow (twists, fingers, props) keep their rest pose and are listed. A
+    /// table of which joint went where is printed.
+    #[command(after_help = "Examples:\n  \
+                            mocap retarget walk.bvh walk_on_hero.fbx --onto hero.fbx\n  \
+                            mocap retarget 02_01.amc --skeleton 02.asf run.glb --onto mannequin.glb\n  \
+                            mocap retarget take.bvh out.fbx --onto robot.glb --map robot_map.json\n  \
+                            mocap solve take.c3d hero.fbx --onto hero.fbx")]
+    Retarget(cmd::retarget::RetargetArgs),
 }
 
 /// Overrides for what the input file declares.
@@ -173,6 +191,7 @@ fn main() -> ExitCode {
         Command::Train(args) => cmd::train::run(&args, cli.quiet),
         Command::Eval(args) => cmd::eval::run(&args, cli.quiet),
         Command::Solve(args) => cmd::solve::run(&args, cli.quiet),
+        Command::Retarget(args) => cmd::retarget::run(&args, cli.quiet),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 pub mod convert;
 pub mod eval;
 pub mod info;
+pub mod retarget;
 pub mod solve;
 pub mod synth;
 pub mod train;

@@ -59,6 +59,8 @@ pub struct SolveArgs {
     /// Default: the shipped suit that names most of the capture's labels.
     #[arg(long, value_name = "NAME|FILE")]
     pub markerset: Option<String>,
+    #[command(flatten)]
+    pub onto: super::retarget::OntoArgs,
     /// Turn off the temporal smoothing of the Holden baseline.
     #[arg(long)]
     pub no_smoothing: bool,
@@ -109,16 +111,20 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     // Clean markers are as large as the capture: made only when asked for.
     let clean =
         (args.markers_out.is_some() || args.report.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
+    // The animation written: the solve itself, or carried onto the animator's character.
+    let character = match &args.onto.character {
+        Some(path) => {
+            super::retarget::check_output(&args.output, &[path])?;
+            let (skeleton, out) =
+                super::retarget::onto(&solved.skeleton, &solved.motion, &args.onto, Default::default(), quiet)?;
+            Some((skeleton, out.motion))
+        }
+        None => None,
+    };
+    let (skeleton, motion) = character.as_ref().map_or((&solved.skeleton, &solved.motion), |(s, m)| (s, m));
     let write = |path: &Path, clean: &MarkerTake| {
-        mocap_formats::write_solve(
-            &solved.skeleton,
-            &solved.motion,
-            Some(&input),
-            clean,
-            path,
-            &WriteOptions::default(),
-        )
-        .with_context(|| format!("{}: cannot write", path.display()))
+        mocap_formats::write_solve(skeleton, motion, Some(&input), clean, path, &WriteOptions::default())
+            .with_context(|| format!("{}: cannot write", path.display()))
     };
     // The output is an animation format (checked above): it never holds clean markers.
     write(&args.output, &input)?;
