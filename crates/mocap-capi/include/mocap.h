@@ -217,6 +217,39 @@ enum MocapStatus mocap_solve_as(const struct MocapSolver *solver,
 // `path` is NULL or a NUL-terminated UTF-8 string; `out_result` is NULL or writable.
 enum MocapStatus mocap_result_load(const char *path, struct MocapResult **out_result);
 
+// Carries a result's animation onto a character given as a DCC holds it, as `mocap
+// solve --onto` does: `joint_count` joints with their `names`, `parents` (index, -1 for a
+// root; parents before children), `rest_translations` (`joint_count * 3` floats: each
+// joint's rest translation in its parent's rest frame, metres, Z up) and
+// `rest_rotations` (`joint_count * 4`: each joint's rest rotation relative to its parent,
+// `x y z w`: a joint orient, a bone's rest matrix). Bones are found by name (HumanIK,
+// Mixamo, Unreal, Rigify, Character Creator, Daz, Biped, Acclaim, SMPL); `map_json`
+// (NULL for none) is a JSON object from joint names to body24 parts for the rest, e.g.
+// `{"leg_joint_L_1": "left_hip"}`. `pin_feet` non-zero pins the character's feet where
+// the source's stand. On success `*out_result` is a new result on the character's
+// skeleton, joints in the order given: its `mocap_result_local_rotations` are each
+// joint's full local rotation in the character's own frames (rest rotation included; a
+// joint with nothing to follow keeps exactly its rest rotation), its
+// `mocap_result_local_translations` the rest translations but the pelvis's, which
+// travels; the markers, residuals and suit are the source result's. Fails with
+// `MOCAP_STATUS_INCOMPATIBLE` (the message names the joints found and the parts missing)
+// when the character's limbs cannot be told.
+//
+// # Safety
+// `result` is NULL or live; `names` is NULL or holds `joint_count` NUL-terminated
+// strings; `parents`, `rest_translations` and `rest_rotations` are NULL or hold the
+// sizes above; `map_json` is NULL or a NUL-terminated string; `out_result` is NULL or
+// writable.
+enum MocapStatus mocap_result_retarget(const struct MocapResult *result,
+                                       size_t joint_count,
+                                       const char *const *names,
+                                       const int32_t *parents,
+                                       const float *rest_translations,
+                                       const float *rest_rotations,
+                                       const char *map_json,
+                                       int32_t pin_feet,
+                                       struct MocapResult **out_result);
+
 // Number of joints (0 if `result` is NULL).
 //
 // # Safety

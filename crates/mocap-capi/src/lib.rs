@@ -685,6 +685,126 @@ pub unsafe extern "C" fn mocap_result_load(path: *const c_char, out_result: *mut
     })
 }
 
+/// Carries a result's animation onto a character given as a DCC holds it, as `mocap
+/// solve --onto` does: `joint_count` joints with their `names`, `parents` (index, -1 for a
+/// root; parents before children), `rest_translations` (`joint_count * 3` floats: each
+/// joint's rest translation in its parent's rest frame, metres, Z up) and
+/// `rest_rotations` (`joint_count * 4`: each joint's rest rotation relative to its parent,
+/// `x y z w`: a joint orient, a bone's rest matrix). Bones are found by name (HumanIK,
+/// Mixamo, Unreal, Rigify, Character Creator, Daz, Biped, Acclaim, SMPL); `map_json`
+/// (NULL for none) is a JSON object from joint names to body24 parts for the rest, e.g.
+/// `{"leg_joint_L_1": "left_hip"}`. `pin_feet` non-zero pins the character's feet where
+/// the source's stand. On success `*out_result` is a new result on the character's
+/// skeleton, joints in the order given: its `mocap_result_local_rotations` are each
+/// joint's full local rotation in the character's own frames (rest rotation included; a
+/// joint with nothing to follow keeps exactly its rest rotation), its
+/// `mocap_result_local_translations` the rest translations but the pelvis's, which
+/// travels; the markers, residuals and suit are the source result's. Fails with
+/// `MOCAP_STATUS_INCOMPATIBLE` (the message names the joints found and the parts missing)
+/// when the character's limbs cannot be told.
+///
+/// # Safety
+/// `result` is NULL or live; `names` is NULL or holds `joint_count` NUL-terminated
+/// strings; `parents`, `rest_translations` and `rest_rotations` are NULL or hold the
+/// sizes above; `map_json` is NULL or a NUL-terminated string; `out_result` is NULL or
+/// writable.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn mocap_result_retarget(
+    result: *const MocapResult,
+    joint_count: usize,
+    names: *const *const c_char,
+    parents: *const i32,
+    rest_translations: *const f32,
+    rest_rotations: *const f32,
+    map_json: *const c_char,
+    pin_feet: i32,
+    out_result: *mut *mut MocapResult,
+) -> MocapStatus {
+    status(|| {
+        // SAFETY: the caller's contract.
+        unsafe { clear_out(out_result, "out_result") }?;
+        // SAFETY: the caller's contract.
+        let r = unsafe { result_ref(result) }?;
+        if names.is_null() || parents.is_null() || rest_translations.is_null() || rest_rotations.is_null() {
+            return Err(null("names, parents, rest_translations or rest_rotations"));
+        }
+        if joint_count == 0 || joint_count > 1 << 16 {
+            return Err(Failure::new(
+                MocapStatus::InvalidArgument,
+                format!("joint_count {joint_count} is not 1 to 65536"),
+            ));
+        }
+        // SAFETY: the caller passes arrays of the documented sizes.
+        let (names, parents, translations, rotations) = unsafe {
+            (
+                std::slice::from_raw_parts(names, joint_count),
+                std::slice::from_raw_parts(parents, joint_count),
+                std::slice::from_raw_parts(rest_translations, joint_count * 3),
+                std::slice::from_raw_parts(rest_rotations, joint_count * 4),
+            )
+        };
+        let mut joints = Vec::with_capacity(joint_count);
+        for (j, &name) in names.iter().enumerate() {
+            // SAFETY: the caller's contract.
+            let name = unsafe { string_arg(name, "a joint name") }?.to_string();
+            let parent = match parents[j] {
+                -1 => None,
+                p if p >= 0 && (p as usize) < j => Some(p as usize),
+                p => {
+                    return Err(Failure::new(
+                        MocapStatus::InvalidArgument,
+                        format!(
+                            "joint {j} (`{name}`) has parent {p}: parents come before their children, -1 for a root"
+                        ),
+                    ));
+                }
+            };
+            let t = &translations[3 * j..3 * j + 3];
+            joints.push(mocap_core::Joint { name, parent, offset: glam::Vec3::new(t[0], t[1], t[2]), end_site: None });
+        }
+        let target = Skeleton { joints };
+        let rest: Vec<glam::Quat> =
+            rotations.chunks_exact(4).map(|q| glam::Quat::from_xyzw(q[0], q[1], q[2], q[3])).collect();
+        let target_map = if map_json.is_null() {
+            Default::default()
+        } else {
+            // SAFETY: the caller's contract.
+            let text = unsafe { string_arg(map_json, "map_json") }?;
+            serde_json::from_str(text).map_err(|e| {
+                Failure::new(
+                    MocapStatus::InvalidArgument,
+                    format!("map_json is not a JSON object from joint names to body24 parts: {e}"),
+                )
+            })?
+        };
+        let options = mocap_retarget::Options { target_map, pin_feet: pin_feet != 0, ..Default::default() };
+        let (motion, out) = mocap_retarget::retarget_framed(&r.skeleton, &r.motion, &target, &rest, &options)
+            .map_err(|e| Failure::new(MocapStatus::Incompatible, e.to_string()))?;
+        let mut warnings: Vec<CString> = r.warnings.clone();
+        if !out.unmapped.is_empty() {
+            warnings.extend(c_strings([&format!(
+                "{} joints keep their rest pose (nothing to follow): {}",
+                out.unmapped.len(),
+                out.unmapped.join(", ")
+            )]));
+        }
+        let retargeted = MocapResult {
+            suit: r.suit.clone(),
+            joint_names: c_strings(target.joints.iter().map(|j| &j.name)),
+            marker_labels: r.marker_labels.clone(),
+            warnings,
+            frame_residuals: r.frame_residuals.clone(),
+            flagged: r.flagged.clone(),
+            skeleton: target,
+            motion,
+            clean_markers: r.clean_markers.clone(),
+            input: r.input.clone(),
+        };
+        into_out(out_result, retargeted);
+        Ok(())
+    })
+}
+
 /// # Safety
 /// `result` is NULL or live.
 unsafe fn result_ref<'a>(result: *const MocapResult) -> Result<&'a MocapResult, Failure> {

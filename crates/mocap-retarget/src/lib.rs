@@ -165,3 +165,60 @@ pub fn rest_pose_of(skeleton: &Skeleton, motion: &Motion, frame: usize) -> Skele
             .collect(),
     }
 }
+
+/// [`retarget`] onto a character given as a DCC holds it: `target`'s offsets are each
+/// joint's rest translation in its parent's rest frame, and `rest_rotations` each joint's
+/// rest rotation relative to its parent (a Maya joint orient, a Blender bone's rest
+/// matrix). The motion returned plays on `target` as given: each rotation is the joint's
+/// full local rotation in the character's own frames, rest rotation included (a joint
+/// that follows nothing keeps exactly its rest rotation), and each translation its rest
+/// translation but the pelvis's, which travels.
+pub fn retarget_framed(
+    source: &Skeleton,
+    motion: &Motion,
+    target: &Skeleton,
+    rest_rotations: &[glam::Quat],
+    options: &Options,
+) -> Result<(Motion, Retargeted), Error> {
+    let n = target.len();
+    if rest_rotations.len() != n {
+        return Err(Error::Invalid(format!("{} rest rotations for {n} joints", rest_rotations.len())));
+    }
+    target.validate().map_err(|e| Error::Invalid(format!("target: {e}")))?;
+    let rest = Motion {
+        frame_rate: 1.0,
+        joint_count: n,
+        rotations: rest_rotations.iter().map(|q| q.normalize()).collect(),
+        translations: target.joints.iter().map(|j| j.offset).collect(),
+    };
+    let rest_world = rest.world_transforms(target, 0);
+    let aligned = rest_pose_of(target, &rest, 0);
+    let out = retarget(source, motion, &aligned, options)?;
+    let frames = out.motion.frame_count();
+    let pelvis = out.pairing.pelvis.0;
+    let mut rotations = Vec::with_capacity(n * frames);
+    let mut translations = Vec::with_capacity(n * frames);
+    for f in 0..frames {
+        let world = out.motion.world_transforms(&aligned, f);
+        // The character's own world rotation: the aligned one after its rest orientation.
+        let own: Vec<glam::Quat> = world.iter().zip(&rest_world).map(|(w, r)| (w.0 * r.0).normalize()).collect();
+        for (j, joint) in target.joints.iter().enumerate() {
+            match joint.parent {
+                None => {
+                    rotations.push(own[j]);
+                    translations.push(world[j].1);
+                }
+                Some(p) => {
+                    rotations.push((own[p].inverse() * own[j]).normalize());
+                    translations.push(if j == pelvis {
+                        own[p].inverse() * (world[j].1 - world[p].1)
+                    } else {
+                        joint.offset
+                    });
+                }
+            }
+        }
+    }
+    let framed = Motion { frame_rate: out.motion.frame_rate, joint_count: n, rotations, translations };
+    Ok((framed, out))
+}

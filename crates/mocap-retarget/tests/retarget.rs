@@ -172,3 +172,41 @@ fn a_pose_and_t_pose_characters_get_the_same_motion() {
         }
     }
 }
+
+/// A character whose joints carry rest rotations (as Maya's joint orients and Blender's
+/// bone rolls do) gets, in its own frames, the same world motion as the same character
+/// held world-aligned; a joint that follows nothing keeps its rest rotation exactly.
+#[test]
+fn a_character_in_its_own_joint_frames_gets_the_same_world_motion() {
+    let Some((source, motion)) = walk() else { return };
+    let aligned = rigs::mixamo(ArmPose::A);
+    // The same character with every joint's frame turned by some rest rotation.
+    let turns: Vec<glam::Quat> = (0..aligned.len())
+        .map(|j| glam::Quat::from_euler(glam::EulerRot::XYZ, 0.3 * j as f32, -0.2 * j as f32, 0.1 + 0.05 * j as f32))
+        .collect();
+    let mut framed = aligned.clone();
+    let mut rest_rotations = Vec::new();
+    for (j, joint) in framed.joints.iter_mut().enumerate() {
+        let parent_turn = joint.parent.map_or(glam::Quat::IDENTITY, |p| turns[p]);
+        joint.offset = parent_turn.inverse() * joint.offset;
+        rest_rotations.push(parent_turn.inverse() * turns[j]);
+    }
+    let options = Options::default();
+    let plain = retarget(&source, &motion, &aligned, &options).unwrap();
+    let (own, _) = mocap_retarget::retarget_framed(&source, &motion, &framed, &rest_rotations, &options).unwrap();
+    let thumb = framed.index("mixamorig:LeftHandThumb1").unwrap();
+    for f in (0..motion.frame_count()).step_by(11) {
+        let (a, b) = (plain.motion.world_transforms(&aligned, f), own.world_transforms(&framed, f));
+        for j in 0..aligned.len() {
+            assert!(
+                a[j].1.distance(b[j].1) < 1e-4,
+                "frame {f}, {}: {} against {}",
+                aligned.joints[j].name,
+                a[j].1,
+                b[j].1
+            );
+            assert!((a[j].0 * turns[j]).angle_between(b[j].0) < 1e-3, "frame {f}, {}", aligned.joints[j].name);
+        }
+        assert!(own.frame_rotations(f)[thumb].angle_between(rest_rotations[thumb]) < 1e-4);
+    }
+}
