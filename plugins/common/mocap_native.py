@@ -16,6 +16,7 @@ Conventions are the library's: metres, Z up, quaternions x y z w, frame-major ar
 
 import array
 import ctypes
+import json
 import os
 import sys
 import threading
@@ -114,6 +115,11 @@ _SIGNATURES = {
     "mocap_result_flagged_count": (_c_size, [ctypes.c_void_p]),
     "mocap_result_flagged": (ctypes.c_int, [ctypes.c_void_p, _c_size, ctypes.POINTER(_c_size), ctypes.POINTER(_c_size)]),
     "mocap_result_save": (ctypes.c_int, [ctypes.c_void_p, _c_str]),
+    "mocap_result_retarget": (
+        ctypes.c_int,
+        [ctypes.c_void_p, _c_size, ctypes.POINTER(_c_str), ctypes.POINTER(ctypes.c_int32), _c_float_p, _c_float_p,
+         _c_str, ctypes.c_int32, _c_void_pp],
+    ),
     "mocap_result_free": (None, [ctypes.c_void_p]),
 }
 
@@ -434,3 +440,29 @@ class Result(_Handle):
     def save(self, path):
         """Writes BVH/FBX/GLB/glTF (animation) or C3D/TRC (clean markers) by extension."""
         self.lib.check(self.lib.dll.mocap_result_save(self.handle, _encode(path)))
+
+    def retarget(self, names, parents, rest_translations, rest_rotations, joint_map=None, pin_feet=True):
+        """This animation carried onto a character as a DCC holds it (``mocap solve --onto``):
+        joint ``names``, ``parents`` (-1 for a root, parents first), each joint's rest
+        translation in its parent's rest frame (J x 3, metres, Z up) and rest rotation
+        relative to its parent (J x 4, x y z w). ``joint_map``: {joint name: body24 part}
+        for joints the names do not tell. Returns a new result on the character, joints in
+        the order given: its local_rotations() are full local rotations in the character's
+        frames (rest included), its warnings name the joints that keep their rest pose."""
+        count = len(names)
+        t_buf, nt, keep_t = _float_buffer(rest_translations)
+        r_buf, nr, keep_r = _float_buffer(rest_rotations)
+        if nt != 3 * count or nr != 4 * count:
+            raise ValueError("%d joints need %d rest translation and %d rotation floats, not %d and %d"
+                             % (count, 3 * count, 4 * count, nt, nr))
+        name_array = (_c_str * count)(*[_encode(n) for n in names])
+        parent_array = (ctypes.c_int32 * count)(*[int(p) for p in parents])
+        text = json.dumps(dict(joint_map)).encode("utf-8") if joint_map else None
+        handle = ctypes.c_void_p()
+        self.lib.check(
+            self.lib.dll.mocap_result_retarget(
+                self.handle, count, name_array, parent_array, t_buf, r_buf, text, 1 if pin_feet else 0,
+                ctypes.byref(handle),
+            )
+        )
+        return Result(self.lib, handle)

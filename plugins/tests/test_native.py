@@ -190,3 +190,120 @@ def test_without_numpy_the_getters_return_flat_arrays(solved, monkeypatch):
     flat = result.world_positions()
     assert len(flat) == expected.size
     assert list(flat[:30]) == [float(v) for v in expected[:30]]
+
+
+def _quat(axis, degrees):
+    """x y z w about ``axis``."""
+    a = np.asarray(axis, float) / np.linalg.norm(axis) * np.sin(np.radians(degrees) / 2)
+    return np.array([a[0], a[1], a[2], np.cos(np.radians(degrees) / 2)])
+
+
+def _qmul(a, b):
+    (ax, ay, az, aw), (bx, by, bz, bw) = a, b
+    return np.array([aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz])
+
+
+def _qrot(q, v):
+    u, w = np.asarray(q[:3]), q[3]
+    t = 2 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def _conj(q):
+    return np.array([-q[0], -q[1], -q[2], q[3]])
+
+
+# A small Mixamo-named character in a T-pose (Z up, facing -Y, metres): name, parent,
+# world rest position. `prop` follows nothing.
+MIXAMO = [("mixamorig:Hips", None, (0, 0, 1.0)), ("mixamorig:Spine", "mixamorig:Hips", (0, 0, 1.15)),
+          ("mixamorig:Spine2", "mixamorig:Spine", (0, 0, 1.35)), ("mixamorig:Neck", "mixamorig:Spine2", (0, 0, 1.5)),
+          ("mixamorig:Head", "mixamorig:Neck", (0, 0, 1.6))]
+for _side, _x in (("Left", 1), ("Right", -1)):
+    MIXAMO += [("mixamorig:%sArm" % _side, "mixamorig:Spine2", (0.18 * _x, 0, 1.45)),
+               ("mixamorig:%sForeArm" % _side, "mixamorig:%sArm" % _side, (0.45 * _x, 0, 1.45)),
+               ("mixamorig:%sHand" % _side, "mixamorig:%sForeArm" % _side, (0.7 * _x, 0, 1.45)),
+               ("mixamorig:%sUpLeg" % _side, "mixamorig:Hips", (0.1 * _x, 0, 0.95)),
+               ("mixamorig:%sLeg" % _side, "mixamorig:%sUpLeg" % _side, (0.1 * _x, 0, 0.52)),
+               ("mixamorig:%sFoot" % _side, "mixamorig:%sLeg" % _side, (0.1 * _x, 0, 0.1)),
+               ("mixamorig:%sToeBase" % _side, "mixamorig:%sFoot" % _side, (0.1 * _x, -0.12, 0.02))]
+MIXAMO.append(("prop", "mixamorig:RightHand", (-0.8, 0, 1.45)))
+
+
+def _framed(joints, seed=5):
+    """Names, parents and DCC-style rest transforms of ``joints`` with a random rest
+    orientation on every joint: translations in the parent's rest frame, rotations relative
+    to the parent (x y z w)."""
+    rng = np.random.default_rng(seed)
+    names = [n for n, _, _ in joints]
+    parents = [names.index(p) if p else -1 for _, p, _ in joints]
+    world_q = [_quat(rng.normal(size=3), rng.uniform(20, 160)) for _ in joints]
+    pos = [np.array(p, float) for _, _, p in joints]
+    t, r = [], []
+    for j, p in enumerate(parents):
+        if p < 0:
+            t.append(pos[j])
+            r.append(world_q[j])
+        else:
+            t.append(_qrot(_conj(world_q[p]), pos[j] - pos[p]))
+            r.append(_qmul(_conj(world_q[p]), world_q[j]))
+    return names, parents, np.array(t), np.array(r)
+
+
+def test_retarget_onto_a_framed_mixamo_character(solved):
+    _, _, result = solved
+    names, parents, t, r = _framed(MIXAMO)
+    out = result.retarget(names, parents, t, r)
+    assert out.joint_names == names and out.parents == parents
+    assert out.frame_count == result.frame_count and out.frame_rate == result.frame_rate
+    rot, loc, world = out.local_rotations(), out.local_translations(), out.world_positions()
+    assert rot.shape == (result.frame_count, len(names), 4)
+    assert np.allclose(np.linalg.norm(rot, axis=-1), 1, atol=1e-5)
+    # `prop` follows nothing: its rest rotation, every frame, and a warning names it.
+    prop = names.index("prop")
+    same = np.minimum(np.abs(rot[:, prop] - r[prop]).max(-1), np.abs(rot[:, prop] + r[prop]).max(-1))
+    assert same.max() < 1e-6
+    assert any("keep their rest pose" in w and "prop" in w for w in out.warnings)
+    # Translations are the rest ones but the pelvis's (the root here); world positions are
+    # their forward kinematics.
+    assert np.allclose(loc[:, 1:], t[None, 1:], atol=1e-6)
+    wq, wp = [None] * len(names), [None] * len(names)
+    for f in (0, result.frame_count // 2):
+        for j, p in enumerate(parents):
+            wq[j] = rot[f, j] if p < 0 else _qmul(wq[p], rot[f, j])
+            wp[j] = loc[f, j] if p < 0 else wp[p] + _qrot(wq[p], loc[f, j])
+        assert np.abs(np.array(wp) - world[f]).max() < 1e-5
+    # The mapped joints move; bone lengths stay the character's.
+    moved = np.linalg.norm(world - world[:1], axis=-1).max(axis=0)
+    assert (moved[:prop] > 0.05).all(), dict(zip(names, moved))
+    lengths = np.linalg.norm(world[:, 1:] - world[:, parents[1:]], axis=-1)
+    assert np.abs(lengths - np.linalg.norm(t[1:], axis=-1)).max() < 1e-5
+    # The same character without rest orientations gets the same world motion (within
+    # float32 rounding of the rest frames, which the foot IK carries further).
+    flat_t = np.array([p if parents[j] < 0 else np.subtract(p, MIXAMO[parents[j]][2])
+                       for j, (_, _, p) in enumerate(MIXAMO)])
+    flat = result.retarget(names, parents, flat_t, np.tile([0, 0, 0, 1.0], (len(names), 1)))
+    diff = np.abs(flat.world_positions() - world).max()
+    print("retarget onto the Mixamo character, framed vs world-aligned rest: max |diff| %.3g m" % diff)
+    assert diff < 1e-3
+
+
+def test_retarget_fails_on_a_character_without_legs(solved):
+    _, _, result = solved
+    legless = [j for j in MIXAMO if "Leg" not in j[0] and "Foot" not in j[0] and "Toe" not in j[0]]
+    names, parents, t, r = _framed(legless)
+    with pytest.raises(mocap_native.MocapError) as e:
+        result.retarget(names, parents, t, r)
+    assert e.value.name == "INCOMPATIBLE"
+    assert "map" in e.value.message and "mixamorig:Hips" in e.value.message
+    # A joint map that names the parts is accepted (as JSON); arrays of the wrong size are not.
+    with pytest.raises(ValueError):
+        result.retarget(names, parents, t[:-1], r)
+    legs = {"l_thigh": "left_hip", "l_knee": "left_knee", "l_ankle": "left_ankle",
+            "r_thigh": "right_hip", "r_knee": "right_knee", "r_ankle": "right_ankle"}
+    mapped = legless + [("l_thigh", "mixamorig:Hips", (0.1, 0, 0.95)), ("l_knee", "l_thigh", (0.1, 0, 0.52)),
+                        ("l_ankle", "l_knee", (0.1, 0, 0.1)), ("r_thigh", "mixamorig:Hips", (-0.1, 0, 0.95)),
+                        ("r_knee", "r_thigh", (-0.1, 0, 0.52)), ("r_ankle", "r_knee", (-0.1, 0, 0.1))]
+    names, parents, t, r = _framed(mapped)
+    out = result.retarget(names, parents, t, r, joint_map=legs, pin_feet=False)
+    assert out.joint_names == names
