@@ -2,7 +2,8 @@
  * The C ABI from C, as a Maya/MotionBuilder plugin would use it: load a real C3D, solve it
  * with the shipped model and check the result against what `mocap solve` of the same build
  * wrote for the same file (its BVH, loaded back with mocap_result_load, and its clean
- * markers C3D), then bad calls. Run by plugins/test-native.sh, also under valgrind.
+ * markers C3D), retarget it onto a small character, then bad calls. Run by
+ * plugins/test-native.sh, also under valgrind.
  *
  *   test_capi TAKE.c3d CLI.bvh CLI_CLEAN.c3d OUTDIR THREADS
  *
@@ -262,6 +263,87 @@ int main(int argc, char **argv) {
     snprintf(path, sizeof path, "%s/no-such-model", outdir);
     CHECK(mocap_solver_new(path, &s2) != MOCAP_STATUS_OK && s2 == NULL, "missing model folder");
     CHECK(strlen(mocap_last_error()) > 0, "model message");
+
+    /* Retargeting onto a character as a DCC holds it: Mixamo names, the hips turned 90
+     * degrees about Z (every translation below is in that turned frame: world (a, b, c) is
+     * (b, -a, c)), the prop turned about X relative to its hand. */
+    {
+        enum { J = 18 };
+        const char *cn[J] = {"mixamorig:Hips", "mixamorig:Spine", "mixamorig:Neck", "mixamorig:Head",
+                             "mixamorig:LeftArm", "mixamorig:LeftForeArm", "mixamorig:LeftHand",
+                             "mixamorig:RightArm", "mixamorig:RightForeArm", "mixamorig:RightHand",
+                             "mixamorig:LeftUpLeg", "mixamorig:LeftLeg", "mixamorig:LeftFoot",
+                             "mixamorig:RightUpLeg", "mixamorig:RightLeg", "mixamorig:RightFoot", "prop",
+                             "mixamorig:LeftToeBase"};
+        const int32_t cp[J] = {-1, 0, 1, 2, 1, 4, 5, 1, 7, 8, 0, 10, 11, 0, 13, 14, 9, 12};
+        const float ct[J * 3] = {0, 0, 1.0f, 0, 0, 0.3f, 0, 0, 0.2f, 0, 0, 0.1f,
+                                 0, -0.18f, 0.15f, 0, -0.27f, 0, 0, -0.25f, 0,
+                                 0, 0.18f, 0.15f, 0, 0.27f, 0, 0, 0.25f, 0,
+                                 0, -0.1f, -0.05f, 0, 0, -0.43f, 0, 0, -0.42f,
+                                 0, 0.1f, -0.05f, 0, 0, -0.43f, 0, 0, -0.42f, 0, 0.1f, 0, -0.12f, 0, -0.08f};
+        const float h = 0.70710678f;
+        float cr[J * 4];
+        for (int j = 0; j < J; j++) {
+            const float id[4] = {0, 0, 0, 1};
+            memcpy(cr + 4 * j, id, sizeof id);
+        }
+        cr[2] = h, cr[3] = h;               /* hips: 90 degrees about Z */
+        cr[4 * 16] = h, cr[4 * 16 + 3] = h; /* prop: 90 degrees about X */
+        MocapResult *onto = (MocapResult *)1;
+        OK(mocap_result_retarget(result, J, cn, cp, ct, cr, NULL, 1, &onto));
+        CHECK(mocap_result_joint_count(onto) == J && mocap_result_frame_count(onto) == frames, "%zu joints, %zu frames",
+              mocap_result_joint_count(onto), mocap_result_frame_count(onto));
+        for (size_t j = 0; j < J; j++) {
+            CHECK(strcmp(mocap_result_joint_name(onto, j), cn[j]) == 0, "joint %zu: %s", j,
+                  mocap_result_joint_name(onto, j));
+            CHECK(mocap_result_joint_parent(onto, j) == cp[j], "parent of %s", cn[j]);
+        }
+        float *orot = floats(frames * J * 4);
+        OK(mocap_result_local_rotations(onto, orot));
+        double worst_norm = 0, worst_prop = 0;
+        for (size_t f = 0; f < frames; f++) {
+            for (size_t j = 0; j < J; j++) {
+                const float *q = orot + (f * J + j) * 4;
+                double n = sqrt((double)q[0] * q[0] + (double)q[1] * q[1] + (double)q[2] * q[2] + (double)q[3] * q[3]);
+                if (fabs(n - 1) > worst_norm) worst_norm = fabs(n - 1);
+            }
+            const float *q = orot + (f * J + 16) * 4;
+            double d = fabs(q[0] - cr[64]) + fabs(q[1]) + fabs(q[2]) + fabs(q[3] - cr[67]);
+            double e = fabs(q[0] + cr[64]) + fabs(q[1]) + fabs(q[2]) + fabs(q[3] + cr[67]);
+            if ((d < e ? d : e) > worst_prop) worst_prop = d < e ? d : e;
+        }
+        CHECK(worst_norm < 1e-5, "quaternions off unit length by %g", worst_norm);
+        CHECK(worst_prop < 1e-6, "the prop leaves its rest rotation by %g", worst_prop);
+        int named = 0;
+        for (size_t w = 0; w < mocap_result_warning_count(onto); w++)
+            named |= strstr(mocap_result_warning(onto, w), "rest pose") && strstr(mocap_result_warning(onto, w), "prop");
+        CHECK(named, "a warning names the joints that keep their rest pose");
+        float *ow = world_positions(onto);
+        CHECK(isfinite(ow[0]) && isfinite(ow[(frames * J - 1) * 3]), "world positions");
+        printf("retarget onto an 18-joint Mixamo character: %zu frames, unit quaternions (%.2g), prop at rest\n",
+               frames, worst_norm);
+        free(ow);
+        free(orot);
+        mocap_result_free(onto);
+
+        /* Bad calls: NULL arrays, and a character without legs (its first 10 joints). */
+        onto = (MocapResult *)1;
+        CHECK(mocap_result_retarget(result, J, cn, NULL, ct, cr, NULL, 1, &onto) == MOCAP_STATUS_NULL_POINTER &&
+                  onto == NULL, "NULL parents");
+        onto = (MocapResult *)1;
+        CHECK(mocap_result_retarget(NULL, J, cn, cp, ct, cr, NULL, 1, &onto) == MOCAP_STATUS_NULL_POINTER &&
+                  onto == NULL, "NULL result");
+        CHECK(mocap_result_retarget(result, J, cn, cp, ct, cr, NULL, 1, NULL) == MOCAP_STATUS_NULL_POINTER,
+              "NULL out_result");
+        onto = (MocapResult *)1;
+        CHECK(mocap_result_retarget(result, 10, cn, cp, ct, cr, NULL, 1, &onto) == MOCAP_STATUS_INCOMPATIBLE &&
+                  onto == NULL, "legless character");
+        CHECK(strstr(mocap_last_error(), "map") && strstr(mocap_last_error(), "mixamorig:Hips"), "%s",
+              mocap_last_error());
+        CHECK(mocap_result_retarget(result, J, cn, cp, ct, cr, "{not json", 1, &onto) ==
+                  MOCAP_STATUS_INVALID_ARGUMENT && onto == NULL, "bad map_json");
+        printf("retarget bad calls: NULL arrays, legless character (INCOMPATIBLE), bad map JSON\n");
+    }
 
     /* A take without the model's markers. */
     const char *labels[3] = {"A", "B", "C"};
