@@ -1,13 +1,14 @@
-"""Operators: Import Markers, Solve Selected, Export. They turn properties into keyword
+"""Operators: Import Markers, Solve Selected, Solve onto Armature, Export. They turn properties into keyword
 arguments, call the native library (``native.py``, ctypes over libmocap_capi) and build the
 scene with ``scene.py``. Errors go to ``self.report``."""
 
+import json
 import os
 import time
 
 import bpy
 import numpy as np
-from bpy.props import BoolProperty, EnumProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, PointerProperty, StringProperty
 from bpy_extras.io_utils import ExportHelper, ImportHelper
 
 from . import native, scene
@@ -99,9 +100,19 @@ def import_markers(context, filepath, units="AUTO", update_scene_fps=True, keyfr
 PROP_FLAGGED = "mocap_flagged_frames"
 PROP_SUIT = "mocap_suit"
 
+MAP_HELP = ('A JSON file naming the bones the names do not tell: {"bone name": "body24 part"}, '
+            'e.g. {"leg_joint_L_1": "left_hip"}')
 SUIT_HELP = ("The suit the markers wear: a shipped suit (cmu41, plug-in-gait, production53, paper56, "
              "optitrack-baseline, motion-analysis, qualisys-anatomical) or a suit JSON file; "
              "empty: chosen by the marker names")
+
+
+def _solve(context, markers, model_path, suit):
+    """The take arrays of marker empties (``scene.take_arrays``) and their solve."""
+    data = scene.take_arrays(markers, context.scene.render.fps / context.scene.render.fps_base)
+    take = library().take_from_arrays(data["xyz"], data["labels"], data["rate"], data["valid"])
+    result = solver(model_path).solve(take, bpy.path.abspath(suit) if suit.endswith(".json") else suit or None)
+    return data, result
 
 
 def solve_markers(context, markers, model_path="", clean_markers=False, report=print, suit=""):
@@ -109,10 +120,7 @@ def solve_markers(context, markers, model_path="", clean_markers=False, report=p
     an action over the same frames; returns the armature object."""
     progress = _Progress(context, 4)
     try:
-        data = scene.take_arrays(markers, context.scene.render.fps / context.scene.render.fps_base)
-        take = library().take_from_arrays(data["xyz"], data["labels"], data["rate"], data["valid"])
-        progress.update(1)
-        result = solver(model_path).solve(take, bpy.path.abspath(suit) if suit.endswith(".json") else suit or None)
+        data, result = _solve(context, markers, model_path, suit)
         for w in result.warnings:
             report({"WARNING"}, w)
         progress.update(2)
@@ -152,6 +160,39 @@ def solve_markers(context, markers, model_path="", clean_markers=False, report=p
         return obj, result
     finally:
         progress.end()
+
+
+def solve_onto_armature(context, markers, armature, model_path="", suit="", map_path="", pin_feet=True,
+                        report=print):
+    """Solves marker empties and carries the motion onto ``armature`` (a character of its
+    own: Mixamo, Unreal, Rigify... bones found by name, see ``mocap solve --onto``), keyed
+    as a new action on its pose bones over the take's frames. Returns (keyed bone names,
+    the retargeted result)."""
+    data, result = _solve(context, markers, model_path, suit)
+    joint_map = None
+    if map_path:
+        with open(bpy.path.abspath(map_path)) as f:
+            joint_map = json.load(f)
+    names, parents, rest_t, rest_r, metres = scene.armature_joints(armature, 1.0 / data["scale"])
+    onto = result.retarget(names, parents, rest_t, rest_r, joint_map=joint_map, pin_feet=pin_feet)
+    # The solve's warnings, and which bones keep their rest pose.
+    for w in onto.warnings:
+        report({"WARNING"}, w)
+    times = (data["start"] + np.arange(onto.frame_count, dtype=np.float64) * data["step"]).astype(np.float32)
+    keyed, travelled = scene.key_retargeted(armature, names, rest_t, rest_r, onto.local_rotations(),
+                                            onto.local_translations(), times, metres, name=armature.name + "Action")
+    stuck = [n for n in travelled if armature.data.bones[n].use_connect]
+    if stuck:
+        report({"WARNING"}, "Connected bones cannot travel (Blender ignores their location): %s" % ", ".join(stuck))
+    armature[PROP_SUIT] = result.suit_summary
+    _RESULTS[armature.name] = onto
+    return keyed, onto
+
+
+def target_armature(context, name=""):
+    """The armature named ``name``, else the active object when it is an armature."""
+    obj = bpy.data.objects.get(name) if name else context.active_object
+    return obj if obj is not None and obj.type == "ARMATURE" else None
 
 
 class MOCAP_OT_import_markers(bpy.types.Operator, ImportHelper):
@@ -207,6 +248,40 @@ class MOCAP_OT_solve_selected(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class MOCAP_OT_solve_onto_armature(bpy.types.Operator):
+    """Solve the selected marker cloud onto a character armature (the active one, or Armature)"""
+
+    bl_idname = "mocap.solve_onto_armature"
+    bl_label = "Solve onto Armature"
+    bl_options = {"REGISTER", "UNDO"}
+
+    armature: StringProperty(name="Armature", default="",
+                             description="The character's armature object; empty: the active object")
+    model_path: StringProperty(name="Model", subtype="DIR_PATH", default="",
+                               description="A trained model folder; empty: the shipped model")
+    suit: StringProperty(name="Suit", default="", description=SUIT_HELP)
+    map_path: StringProperty(name="Bone Map", subtype="FILE_PATH", default="", description=MAP_HELP)
+    pin_feet: BoolProperty(name="Pin Feet", default=True, description="Keep standing feet in place (leg IK)")
+
+    def execute(self, context):
+        armature = target_armature(context, self.armature)
+        markers = scene.cloud_markers(context.selected_objects)
+        if armature is None or not markers:
+            self.report({"ERROR"}, "Select a marker cloud and make the character's armature active "
+                                   "(or choose it as Armature)")
+            return {"CANCELLED"}
+        t0 = time.perf_counter()
+        try:
+            keyed, onto = solve_onto_armature(context, markers, armature, self.model_path, self.suit, self.map_path,
+                                              self.pin_feet, report=self.report)
+        except (native.MocapError, OSError, ValueError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        self.report({"INFO"}, "Solved %d frames onto %s: %d of its %d bones keyed in %.2f s"
+                    % (onto.frame_count, armature.name, len(keyed), len(armature.data.bones), time.perf_counter() - t0))
+        return {"FINISHED"}
+
+
 class MOCAP_OT_export(bpy.types.Operator, ExportHelper):
     """Export the active solved armature (BVH, FBX, GLB, glTF) or its clean markers (C3D, TRC)"""
 
@@ -250,9 +325,14 @@ class MocapSettings(bpy.types.PropertyGroup):
                                description="A trained model folder; empty: the shipped model")
     clean_markers: BoolProperty(name="Clean Markers", default=False)
     suit: StringProperty(name="Suit", default="", description=SUIT_HELP)
+    target: PointerProperty(name="Armature", type=bpy.types.Object, poll=lambda _, o: o.type == "ARMATURE",
+                            description="The character to solve onto; empty: the active armature")
+    map_path: StringProperty(name="Bone Map", subtype="FILE_PATH", default="", description=MAP_HELP)
+    pin_feet: BoolProperty(name="Pin Feet", default=True, description="Keep standing feet in place (leg IK)")
 
 
-classes = (MocapSettings, MOCAP_OT_import_markers, MOCAP_OT_solve_selected, MOCAP_OT_export)
+classes = (MocapSettings, MOCAP_OT_import_markers, MOCAP_OT_solve_selected, MOCAP_OT_solve_onto_armature,
+           MOCAP_OT_export)
 
 
 def menu_import(self, context):

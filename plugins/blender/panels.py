@@ -2,7 +2,8 @@
 
 import bpy
 
-from .operators import PROP_FLAGGED, PROP_SUIT, MOCAP_OT_export, MOCAP_OT_import_markers, MOCAP_OT_solve_selected
+from .operators import (PROP_FLAGGED, PROP_SUIT, MOCAP_OT_export, MOCAP_OT_import_markers,
+                        MOCAP_OT_solve_onto_armature, MOCAP_OT_solve_selected)
 
 
 class MOCAP_PT_main(bpy.types.Panel):
@@ -32,6 +33,17 @@ class MOCAP_PT_main(bpy.types.Panel):
         op.model_path = settings.model_path
         op.clean_markers = settings.clean_markers
         op.suit = settings.suit
+
+        col = layout.column(align=True)
+        col.prop(settings, "target")
+        col.prop(settings, "map_path")
+        col.prop(settings, "pin_feet")
+        op = col.operator(MOCAP_OT_solve_onto_armature.bl_idname, icon="OUTLINER_OB_ARMATURE")
+        op.armature = settings.target.name if settings.target is not None else ""
+        op.model_path = settings.model_path
+        op.suit = settings.suit
+        op.map_path = settings.map_path
+        op.pin_feet = settings.pin_feet
 
         obj = context.active_object
         flagged = obj.get(PROP_FLAGGED) if obj is not None else None

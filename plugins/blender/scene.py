@@ -127,6 +127,18 @@ def bone_space_locations(local_t, offsets, rest_wxyz, scale):
     return rotate(rb_inv[None], d)
 
 
+def retarget_basis(rotations, translations, rest_t, rest_r, metres_per_unit):
+    """Pose-bone rotations (F, J, 4 w x y z) and locations (F, J, 3, armature units) for a
+    retargeted motion: each joint's full local rotation L and translation t (x y z w, metres,
+    as ``Result.retarget`` gives them) against its rest rotation R and translation t0 relative
+    to the parent (what :func:`armature_joints` passed). A pose bone's basis applies after its
+    rest matrix, so rotation R^-1 L and location R^-1 (t - t0)."""
+    q = np.asarray(rotations, dtype=np.float64)[..., [3, 0, 1, 2]]
+    r_inv = np.asarray(rest_r, dtype=np.float64)[:, [3, 0, 1, 2]] * np.array([1.0, -1.0, -1.0, -1.0])
+    d = np.asarray(translations, dtype=np.float64) - np.asarray(rest_t, dtype=np.float64)[None]
+    return continuous(quat_mul(r_inv[None], q)), rotate(r_inv[None], d) / metres_per_unit
+
+
 def rotate(q_wxyz, v):
     """Rotates vectors v (..., 3) by quaternions (..., 4 w x y z)."""
     w = q_wxyz[..., :1]
@@ -520,3 +532,64 @@ def key_armature(obj, joint_names, parents, rest_q, offsets, rotations, translat
             for c in range(3):
                 key_fcurve(fcurve(path_l, c, bone_name), times, loc[:, j, c])
     return act
+
+
+def armature_joints(obj, metres_per_blender_unit):
+    """An armature object's bones as the library's joints (parents first): names, parents,
+    rest translations (J, 3, metres) and rest rotations (J, 4, x y z w), each relative to
+    the parent bone's rest frame (``matrix_local``: a bone's head is its joint) and, for a
+    root, to the world through the object's matrix, so the character moves where the
+    markers are. Also returns the metres per armature unit (the object's scale included)."""
+    loc, rot, size = obj.matrix_world.decompose()
+    if max(size) - min(size) > 1e-6 * max(size):
+        raise ValueError("%s has a non-uniform scale %s: apply it first" % (obj.name, tuple(size)))
+    metres = size[0] * metres_per_blender_unit
+    order, stack = [], [b for b in obj.data.bones if b.parent is None][::-1]
+    while stack:
+        b = stack.pop()
+        order.append(b)
+        stack.extend(list(b.children)[::-1])
+    index = {b.name: j for j, b in enumerate(order)}
+    parents, rest_t, rest_r = [], [], []
+    for b in order:
+        if b.parent is None:
+            parents.append(-1)
+            t = (obj.matrix_world @ b.head_local) * metres_per_blender_unit
+            q = rot @ b.matrix_local.to_quaternion()
+        else:
+            parents.append(index[b.parent.name])
+            rel = b.parent.matrix_local.inverted() @ b.matrix_local
+            t = rel.translation * metres
+            q = rel.to_quaternion()
+        rest_t.append(tuple(t))
+        q.normalize()
+        rest_r.append((q.x, q.y, q.z, q.w))
+    return [b.name for b in order], parents, np.array(rest_t), np.array(rest_r), metres
+
+
+def key_retargeted(obj, names, rest_t, rest_r, rotations, translations, times, metres_per_unit, name=None):
+    """Keys a retargeted motion on an armature's pose bones in bulk: rotation (quaternion)
+    on every bone that leaves its rest pose, location where it travels. Returns the names of
+    the bones keyed and of those that travel."""
+    rot, loc = retarget_basis(rotations, translations, rest_t, rest_r, metres_per_unit)
+    # Bones that follow nothing keep their rest pose: a basis of float32 rounding only.
+    turns = (np.linalg.norm(rot[..., 1:], axis=-1) > 1e-5).any(axis=0)
+    travels = (np.abs(loc) * metres_per_unit > 1e-6).any(axis=(0, 2))
+    rot, loc = rot.astype(np.float32), loc.astype(np.float32)
+    act, fcurve = new_action(obj, name or obj.name + "Action")
+    keyed, travelled = [], []
+    for j, bone_name in enumerate(names):
+        if not (turns[j] or travels[j]):
+            continue
+        pb = obj.pose.bones[bone_name]
+        pb.rotation_mode = "QUATERNION"
+        path_q = pb.path_from_id("rotation_quaternion")
+        for c in range(4):
+            key_fcurve(fcurve(path_q, c, bone_name), times, rot[:, j, c])
+        if travels[j]:
+            path_l = pb.path_from_id("location")
+            for c in range(3):
+                key_fcurve(fcurve(path_l, c, bone_name), times, loc[:, j, c])
+            travelled.append(bone_name)
+        keyed.append(bone_name)
+    return keyed, travelled
