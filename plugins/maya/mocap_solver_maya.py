@@ -1,6 +1,7 @@
-"""Maya plug-in: a "MoCap" menu with Import Markers (C3D/TRC as keyed locators under a group)
-and Solve Selected Markers (the selected locators, or their group, solved by the toolkit's
-shipped model into a keyed joint hierarchy).
+"""Maya plug-in: a "MoCap" menu with Import Markers (C3D/TRC as keyed locators under a group),
+Solve Selected Markers (the selected locators, or their group, solved by the toolkit's
+shipped model into a keyed joint hierarchy) and Solve onto Selected Character (the same solve
+carried onto the selected character's own joints, ``mocap solve --onto``).
 
 Install (see plugins/README.md): put this file, ``mocap_native.py``, ``mocap_keys.py`` and
 ``libmocap_capi.so`` in one folder on MAYA_PLUG_IN_PATH and PYTHONPATH, then load it in the
@@ -77,17 +78,15 @@ def import_markers(path=None):
 def _selected_markers():
     out = []
     for node in cmds.ls(selection=True, transforms=True) or []:
+        if cmds.nodeType(node) == "joint":
+            continue
         children = cmds.listRelatives(node, children=True, type="transform") or []
         out.extend(children if children else [node])
     return out
 
 
-def solve_selected(model_path=None):
-    markers = _selected_markers()
-    if not markers:
-        cmds.warning("MoCap: select marker locators (or their group)")
-        return None
-    unit_scale, y_up, fps = _scene()
+def _solve_markers(markers, model_path, unit_scale, y_up, fps):
+    """The solve of keyed marker locators and the scene frames it covers, or None."""
     samples, frames = {}, set()
     for node in markers:
         columns = []
@@ -105,7 +104,19 @@ def solve_selected(model_path=None):
     rate = fps / (frame_numbers[1] - frame_numbers[0])
     labels, xyz, valid = mocap_keys.markers_from_samples(samples, frame_numbers, unit_scale, y_up)
     lib = mocap_native.Library()
-    result = lib.solver(model_path).solve(lib.take_from_arrays(xyz, labels, rate, valid))
+    return lib.solver(model_path).solve(lib.take_from_arrays(xyz, labels, rate, valid)), frame_numbers
+
+
+def solve_selected(model_path=None):
+    markers = _selected_markers()
+    if not markers:
+        cmds.warning("MoCap: select marker locators (or their group)")
+        return None
+    unit_scale, y_up, fps = _scene()
+    solved = _solve_markers(markers, model_path, unit_scale, y_up, fps)
+    if solved is None:
+        return None
+    result, frame_numbers = solved
     for w in result.warnings:
         cmds.warning("MoCap: " + w)
     names, parents, rest = result.joint_names, result.parents, result.rest_positions()
@@ -127,12 +138,62 @@ def solve_selected(model_path=None):
     return created
 
 
+ROTATE_ORDERS = ("xyz", "yzx", "zxy", "xzy", "yxz", "zyx")  # Maya's rotateOrder enum
+
+
+def solve_onto_selected(model_path=None, joint_map=None):
+    """Solves the selected markers onto the selected character's root joint and its joint
+    hierarchy, read at the current frame as its rest pose (translate, jointOrient, rotate,
+    rotateOrder; rotateAxis is taken as zero and the root's parent as the world), and keys
+    rotate = jointOrient^-1 * L on every joint, translate on the root and the pelvis.
+    Untested without Maya: the conversions it feeds (mocap_keys.character_rest,
+    plan_retarget_keys) are tested in CI; these calls are not."""
+    markers = _selected_markers()
+    roots = cmds.ls(selection=True, type="joint", long=True) or []
+    if not markers or not roots:
+        cmds.warning("MoCap: select marker locators (or their group) and the character's root joint")
+        return None
+    joints, parents = [roots[0]], [-1]
+    for j in joints:  # parents first
+        for child in cmds.listRelatives(j, children=True, type="joint", fullPath=True) or []:
+            joints.append(child)
+            parents.append(joints.index(j))
+    unit_scale, y_up, fps = _scene()
+    solved = _solve_markers(markers, model_path, unit_scale, y_up, fps)
+    if solved is None:
+        return None
+    result, frame_numbers = solved
+    orients = [cmds.getAttr(j + ".jointOrient")[0] for j in joints]
+    orders = [ROTATE_ORDERS[cmds.getAttr(j + ".rotateOrder")] for j in joints]
+    rest_t, rest_r = mocap_keys.character_rest([cmds.getAttr(j + ".translate")[0] for j in joints], orients,
+                                               [cmds.getAttr(j + ".rotate")[0] for j in joints], orders,
+                                               [p < 0 for p in parents], unit_scale, y_up)
+    names = [j.split("|")[-1] for j in joints]
+    try:
+        onto = result.retarget(names, parents, rest_t, rest_r, joint_map=joint_map)
+    except mocap_native.MocapError as e:
+        cmds.warning("MoCap: " + str(e))
+        return None
+    for w in onto.warnings:
+        cmds.warning("MoCap: " + w)
+    tracks = mocap_keys.plan_retarget_keys(names, parents, onto.local_rotations(), onto.local_translations(), rest_t,
+                                           orients, orders, onto.frame_count, frame_numbers, unit_scale, y_up)
+    for joint, channel, times, values in tracks:
+        node = joints[names.index(joint)]
+        cmds.cutKey(node, attribute=channel, clear=True)  # a plug takes one anim curve
+        angular = channel.startswith("rotate")
+        _key(node, channel, times, [om.MAngle(v, om.MAngle.kDegrees).asRadians() for v in values]
+             if angular else values, angular)
+    return joints
+
+
 def _menu():
     if cmds.menu(MENU, exists=True):
         cmds.deleteUI(MENU)
     cmds.menu(MENU, label="MoCap", parent="MayaWindow", tearOff=True)
     cmds.menuItem(label="Import Markers...", command=lambda *_: import_markers())
     cmds.menuItem(label="Solve Selected Markers", command=lambda *_: solve_selected())
+    cmds.menuItem(label="Solve onto Selected Character", command=lambda *_: solve_onto_selected())
 
 
 def initializePlugin(plugin):

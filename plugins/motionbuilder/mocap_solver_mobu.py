@@ -1,6 +1,7 @@
 """MotionBuilder script: a "MoCap" menu with Import Markers (C3D/TRC as keyed markers under
-a null) and Solve Selected Markers (the selected markers, or their null, solved by the
-toolkit's shipped model into a keyed FBModelSkeleton hierarchy).
+a null), Solve Selected Markers (the selected markers, or their null, solved by the
+toolkit's shipped model into a keyed FBModelSkeleton hierarchy) and Solve onto Selected
+Character (the same solve carried onto the selected character's own skeleton).
 
 Install (see plugins/README.md): put this file, ``mocap_native.py``, ``mocap_keys.py`` and
 ``libmocap_capi.so`` in one folder and add this file to MotionBuilder's
@@ -73,15 +74,13 @@ def _selected_markers():
     fb.FBGetSelectedModels(selected)
     out = []
     for model in selected:
-        out.extend(list(model.Children) if len(model.Children) else [model])
+        if not isinstance(model, fb.FBModelSkeleton):
+            out.extend(list(model.Children) if len(model.Children) else [model])
     return out
 
 
-def solve_selected(model_path=None):
-    markers = _selected_markers()
-    if not markers:
-        fb.FBMessageBox("MoCap", "Select markers (or their parent null)", "OK")
-        return None
+def _solve_markers(markers, model_path):
+    """The solve of keyed markers and the scene frames it covers, or None."""
     samples, frames = {}, set()
     for model in markers:
         node = model.Translation.GetAnimationNode()
@@ -99,10 +98,30 @@ def solve_selected(model_path=None):
     labels, xyz, valid = mocap_keys.markers_from_samples(samples, frame_numbers, UNIT_SCALE, Y_UP)
     lib = mocap_native.Library()
     try:
-        result = lib.solver(model_path).solve(lib.take_from_arrays(xyz, labels, rate, valid))
+        return lib.solver(model_path).solve(lib.take_from_arrays(xyz, labels, rate, valid)), frame_numbers
     except mocap_native.MocapError as e:
         fb.FBMessageBox("MoCap", str(e), "OK")
         return None
+
+
+def _key_tracks(models, tracks):
+    grouped = {}
+    for joint, channel, times, values in tracks:
+        grouped.setdefault((joint, channel[:-1]), [times, [None, None, None]])[1]["XYZ".index(channel[-1])] = values
+    for (joint, kind), (times, xyz_values) in grouped.items():
+        prop = models[joint].Translation if kind == "translate" else models[joint].Rotation
+        _key(prop, times, xyz_values)
+
+
+def solve_selected(model_path=None):
+    markers = _selected_markers()
+    if not markers:
+        fb.FBMessageBox("MoCap", "Select markers (or their parent null)", "OK")
+        return None
+    solved = _solve_markers(markers, model_path)
+    if solved is None:
+        return None
+    result, frame_numbers = solved
     names, parents, rest = result.joint_names, result.parents, result.rest_positions()
     created = {}
     for name, parent, offset in mocap_keys.plan_skeleton(names, parents, rest, UNIT_SCALE, Y_UP):
@@ -114,13 +133,53 @@ def solve_selected(model_path=None):
         created[name] = joint
     tracks = mocap_keys.plan_keys(names, parents, result.local_rotations(), result.local_translations(), rest,
                                   result.frame_count, frame_numbers, UNIT_SCALE, Y_UP)
-    grouped = {}
-    for joint, channel, times, values in tracks:
-        grouped.setdefault((joint, channel[:-1]), [times, [None, None, None]])[1]["XYZ".index(channel[-1])] = values
-    for (joint, kind), (times, xyz_values) in grouped.items():
-        prop = created[joint].Translation if kind == "translate" else created[joint].Rotation
-        _key(prop, times, xyz_values)
+    _key_tracks(created, tracks)
     return created
+
+
+# FBModelRotationOrder: kFBEulerXYZ, XZY, YZX, YXZ, ZXY, ZYX ("xyz": X applied first).
+ROTATION_ORDERS = ("xyz", "xzy", "yzx", "yxz", "zxy", "zyx")
+
+
+def solve_onto_selected(model_path=None, joint_map=None):
+    """Solves the selected markers onto the selected character's root FBModelSkeleton and
+    its skeleton children, read at the current frame as its rest pose (Lcl Translation,
+    PreRotation as the joint orient when RotationActive, Lcl Rotation, RotationOrder; the
+    root's parent taken as the world), and keys Lcl Rotation = PreRotation^-1 * L, Lcl
+    Translation on the root and the pelvis. Untested without MotionBuilder: the conversions
+    it feeds (mocap_keys.character_rest, plan_retarget_keys) are tested in CI."""
+    markers = _selected_markers()
+    selected = fb.FBModelList()
+    fb.FBGetSelectedModels(selected)
+    roots = [m for m in selected if isinstance(m, fb.FBModelSkeleton)]
+    if not markers or not roots:
+        fb.FBMessageBox("MoCap", "Select markers (or their parent null) and the character's root joint", "OK")
+        return None
+    models, parents = [roots[0]], [-1]
+    for j, model in enumerate(models):  # parents first
+        for child in model.Children:
+            if isinstance(child, fb.FBModelSkeleton):
+                models.append(child)
+                parents.append(j)
+    solved = _solve_markers(markers, model_path)
+    if solved is None:
+        return None
+    result, frame_numbers = solved
+    orients = [tuple(m.PreRotation) if m.RotationActive else (0.0, 0.0, 0.0) for m in models]
+    orders = [ROTATION_ORDERS[min(int(m.RotationOrder), 5)] for m in models]
+    rest_t, rest_r = mocap_keys.character_rest([tuple(m.Translation) for m in models], orients,
+                                               [tuple(m.Rotation) for m in models], orders,
+                                               [p < 0 for p in parents], UNIT_SCALE, Y_UP)
+    names = [m.Name for m in models]
+    try:
+        onto = result.retarget(names, parents, rest_t, rest_r, joint_map=joint_map)
+    except mocap_native.MocapError as e:
+        fb.FBMessageBox("MoCap", str(e), "OK")
+        return None
+    tracks = mocap_keys.plan_retarget_keys(names, parents, onto.local_rotations(), onto.local_translations(), rest_t,
+                                           orients, orders, onto.frame_count, frame_numbers, UNIT_SCALE, Y_UP)
+    _key_tracks(dict(zip(names, models)), tracks)
+    return models
 
 
 def _on_menu(control, event):
@@ -128,6 +187,8 @@ def _on_menu(control, event):
         import_markers()
     elif event.Name == "Solve Selected Markers":
         solve_selected()
+    elif event.Name == "Solve onto Selected Character":
+        solve_onto_selected()
 
 
 def install_menu():
@@ -137,6 +198,7 @@ def install_menu():
     menu = manager.GetMenu(MENU)
     menu.InsertLast("Import Markers...", 0)
     menu.InsertLast("Solve Selected Markers", 1)
+    menu.InsertLast("Solve onto Selected Character", 2)
     menu.OnMenuActivate.Add(_on_menu)
 
 
