@@ -698,8 +698,9 @@ pub unsafe extern "C" fn mocap_result_load(path: *const c_char, out_result: *mut
 /// skeleton, joints in the order given: its `mocap_result_local_rotations` are each
 /// joint's full local rotation in the character's own frames (rest rotation included; a
 /// joint with nothing to follow keeps exactly its rest rotation), its
-/// `mocap_result_local_translations` the rest translations but the pelvis's, which
-/// travels; the markers, residuals and suit are the source result's. Fails with
+/// `mocap_result_local_translations` the rest translations but the root's, which
+/// travels (the pelvis, or a root bone above it that carries it); the markers, residuals
+/// and suit are the source result's. Fails with
 /// `MOCAP_STATUS_INCOMPATIBLE` (the message names the joints found and the parts missing)
 /// when the character's limbs cannot be told.
 ///

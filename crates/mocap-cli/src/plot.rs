@@ -240,3 +240,51 @@ pub fn solve_picture(
         Ok(())
     })
 }
+
+/// A retarget beside its source at four frames, front and side views: the source skeleton
+/// in grey, the character in colour a metre and a half to its right, each centred on its
+/// own root at that frame (a take that travels stays in the picture).
+pub fn retarget_picture(
+    path: &Path,
+    source: (&mocap_core::Skeleton, &mocap_core::Motion),
+    target: (&mocap_core::Skeleton, &mocap_core::Motion),
+    title: &str,
+) -> anyhow::Result<()> {
+    let frames = source.1.frame_count().min(target.1.frame_count());
+    anyhow::ensure!(frames > 0, "nothing to draw: the motion has no frames");
+    let picks: Vec<usize> = (0..4).map(|k| (k * (frames - 1)) / 3).collect();
+    draw_png(path, |root| {
+        let (head, body) = root.split_vertically(40);
+        head.titled(title, ("sans-serif", 20)).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let panels = body.split_evenly((2, picks.len()));
+        for (view, axis) in [("front", 0usize), ("side", 1)] {
+            for (k, &f) in picks.iter().enumerate() {
+                let area = &panels[axis * picks.len() + k];
+                let mut chart = ChartBuilder::on(area)
+                    .caption(format!("frame {f}, {view}"), ("sans-serif", 16))
+                    .margin(8)
+                    .build_cartesian_2d(-1.2f64..2.7, -0.1f64..2.3)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?;
+                for (n, ((skeleton, motion), shift)) in [(source, 0.0f32), (target, 1.5)].into_iter().enumerate() {
+                    let world = motion.world_positions(skeleton, f);
+                    let centre = world[0];
+                    let horizontal = |p: mocap_core::Vec3| {
+                        f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y } + shift)
+                    };
+                    let colour = if n == 0 { RGBColor(120, 120, 120) } else { COLOURS[0] };
+                    for (i, j) in skeleton.joints.iter().enumerate() {
+                        let Some(p) = j.parent else { continue };
+                        let line = [
+                            (horizontal(world[p]), f64::from(world[p].z)),
+                            (horizontal(world[i]), f64::from(world[i].z)),
+                        ];
+                        chart
+                            .draw_series(LineSeries::new(line, colour.stroke_width(3)))
+                            .map_err(|e| anyhow::anyhow!("{e}"))?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    })
+}

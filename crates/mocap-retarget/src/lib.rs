@@ -17,11 +17,13 @@ lengths, names, hierarchy and rest pose. No file I/O: it works on `mocap-core`'s
    once (the pelvis and chest as whole frames, from the trunk and the line between the
    hips or shoulders), so an A-pose character gets the same motion as a T-pose one.
 4. **World rotations carried**, frame by frame, each bone swung onto the source bone's
-   world direction; the root travels as far as the source's, scaled by leg length.
+   world direction; the pelvis travels as far as the source's, scaled by leg length.
 5. **Feet pinned**: where a source foot stands (slow and low), the target's stands at
    its mean place over the stand, reached by two-bone IK on the leg, blended in and out.
 
-Only rotations and the pelvis position are set, so no bone length of the target changes.
+Only rotations and the root's position are set, so no bone length of the target changes.
+The travel goes on the skeleton's root: the pelvis itself, or a root above it (Unreal's
+`root`), which then carries the pelvis with its rotation at rest.
 
 The target's rest pose is its skeleton's zero-rotation pose: offsets world-aligned, as
 [`rest_pose_of`] makes one from any posed frame (an FBX or glTF character, whose rest
@@ -172,7 +174,7 @@ pub fn rest_pose_of(skeleton: &Skeleton, motion: &Motion, frame: usize) -> Skele
 /// matrix). The motion returned plays on `target` as given: each rotation is the joint's
 /// full local rotation in the character's own frames, rest rotation included (a joint
 /// that follows nothing keeps exactly its rest rotation), and each translation its rest
-/// translation but the pelvis's, which travels.
+/// translation but the root's, which travels.
 pub fn retarget_framed(
     source: &Skeleton,
     motion: &Motion,
@@ -195,7 +197,6 @@ pub fn retarget_framed(
     let aligned = rest_pose_of(target, &rest, 0);
     let out = retarget(source, motion, &aligned, options)?;
     let frames = out.motion.frame_count();
-    let pelvis = out.pairing.pelvis.0;
     let mut rotations = Vec::with_capacity(n * frames);
     let mut translations = Vec::with_capacity(n * frames);
     for f in 0..frames {
@@ -210,11 +211,7 @@ pub fn retarget_framed(
                 }
                 Some(p) => {
                     rotations.push((own[p].inverse() * own[j]).normalize());
-                    translations.push(if j == pelvis {
-                        own[p].inverse() * (world[j].1 - world[p].1)
-                    } else {
-                        joint.offset
-                    });
+                    translations.push(joint.offset);
                 }
             }
         }

@@ -23,8 +23,7 @@ pub struct Quality {
     /// Frames where a foot stands, both feet counted (those whose whole speed span stands:
     /// what the slides are measured over).
     pub standing_frames: usize,
-    /// The largest change of any target bone's length against its rest length, in mm (the
-    /// pelvis's link to a root above it, which travels, left out).
+    /// The largest change of any target bone's length against its rest length, in mm.
     pub length_change_max_mm: f64,
 }
 
@@ -62,8 +61,6 @@ impl Quality {
                     .joints
                     .iter()
                     .enumerate()
-                    // The pelvis travels: its link to a root above it (Unreal's) is no bone.
-                    .filter(|&(j, _)| j != pairing.pelvis.0)
                     .filter_map(|(j, joint)| joint.parent.map(|p| (t[j].distance(t[p]) - rest_lengths[j]).abs()))
                     .fold(0.0f32, f32::max);
                 let feet = [

@@ -50,7 +50,8 @@ fn humanoid(build: Build, name: &dyn Fn(&str) -> String, spine_count: usize, nec
     let mut push = |role: &str, parent: Option<&str>, offset: Vec3| {
         out.push((name(role), parent.map(name), offset));
     };
-    push("pelvis", None, Vec3::new(0.0, 0.0, 0.93 * leg + 0.02 * s));
+    // Hip drop, thigh and shin, and the ankle 8 cm above the floor.
+    push("pelvis", None, Vec3::new(0.0, 0.0, 0.86 * leg + 0.14 * s));
     let spine_length = 0.36 * s;
     let mut parent = "pelvis".to_string();
     for k in 0..spine_count {

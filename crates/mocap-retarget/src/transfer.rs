@@ -84,6 +84,12 @@ pub(crate) struct Transfer<'a> {
     aim: Vec<Option<(usize, usize, Vec3)>>,
     /// Target leg length over the source's: how far the root travels.
     scale: f32,
+    /// The root above the target's pelvis (the pelvis itself when it is a root), and the
+    /// pelvis's rest place from it. The travel goes on that root, the joints between
+    /// staying at rest: every importer plays a root's translation, while one under a
+    /// parent may be dropped (Blender's FBX importer connects a bone to a one-child parent
+    /// and ignores its location).
+    root: (usize, Vec3),
 }
 
 impl<'a> Transfer<'a> {
@@ -92,14 +98,20 @@ impl<'a> Transfer<'a> {
         let aim = (0..target.len())
             .map(|j| pairing.bone_from(j).map(|b| (b.source.0, b.source.1, target.rest_vector(b.target.0, b.target.1))))
             .collect();
-        Transfer { pairing, target, align, aim, scale }
+        let pelvis = pairing.pelvis.0;
+        let mut root = pelvis;
+        while let Some(p) = target.joints[root].parent {
+            root = p;
+        }
+        let root = (root, target.rest_vector(root, pelvis));
+        Transfer { pairing, target, align, aim, scale, root }
     }
 
     /// One frame from the source's world transforms: mapped joints turned as their source
     /// joints (each bone swung onto the source bone's direction, so a source that carries
     /// a bone through joints the target lacks still points it right), the rest kept as
-    /// they rest relative to their parents, the pelvis at the source's scaled position,
-    /// and each leg with a pin reaching for it.
+    /// they rest relative to their parents, the pelvis at the source's scaled position
+    /// (carried there by the root above it), and each leg with a pin reaching for it.
     pub fn pose(&self, source: &[(Quat, Vec3)], pins: [Option<(Vec3, f32)>; 2]) -> Pose {
         let mut driven: Vec<Option<Quat>> = self
             .pairing
@@ -115,8 +127,8 @@ impl<'a> Transfer<'a> {
                 Some(w.normalize())
             })
             .collect();
-        let pelvis = source[self.pairing.pelvis.1].1 * self.scale;
-        let mut pose = self.forward(&driven, pelvis);
+        let root = source[self.pairing.pelvis.1].1 * self.scale - self.root.1;
+        let mut pose = self.forward(&driven, root);
         if pins.iter().all(Option::is_none) {
             return pose;
         }
@@ -131,13 +143,13 @@ impl<'a> Transfer<'a> {
             // The foot keeps its world rotation.
             driven[foot] = Some(pose.rotations[foot]);
         }
-        pose = self.forward(&driven, pelvis);
+        pose = self.forward(&driven, root);
         pose
     }
 
     /// Forward kinematics of the target with the driven joints' world rotations given and
-    /// the others at rest relative to their parents.
-    fn forward(&self, driven: &[Option<Quat>], pelvis: Vec3) -> Pose {
+    /// the others at rest relative to their parents, the pelvis's root at `root`.
+    fn forward(&self, driven: &[Option<Quat>], root: Vec3) -> Pose {
         let n = self.target.len();
         let mut rotations: Vec<Quat> = Vec::with_capacity(n);
         let mut positions: Vec<Vec3> = Vec::with_capacity(n);
@@ -145,11 +157,7 @@ impl<'a> Transfer<'a> {
             let (parent_rotation, parent_position) =
                 joint.parent.map_or((Quat::IDENTITY, Vec3::ZERO), |p| (rotations[p], positions[p]));
             rotations.push(driven[j].unwrap_or(parent_rotation));
-            positions.push(if j == self.pairing.pelvis.0 {
-                pelvis
-            } else {
-                parent_position + parent_rotation * joint.offset
-            });
+            positions.push(if j == self.root.0 { root } else { parent_position + parent_rotation * joint.offset });
         }
         Pose { rotations, positions }
     }
@@ -159,15 +167,7 @@ impl<'a> Transfer<'a> {
         for (j, joint) in self.target.joints.iter().enumerate() {
             let (q, t) = match joint.parent {
                 None => (pose.rotations[j], pose.positions[j]),
-                Some(p) => {
-                    let inverse = pose.rotations[p].inverse();
-                    let t = if j == self.pairing.pelvis.0 {
-                        inverse * (pose.positions[j] - pose.positions[p])
-                    } else {
-                        joint.offset
-                    };
-                    ((inverse * pose.rotations[j]).normalize(), t)
-                }
+                Some(p) => ((pose.rotations[p].inverse() * pose.rotations[j]).normalize(), joint.offset),
             };
             rotations.push(q);
             translations.push(t);

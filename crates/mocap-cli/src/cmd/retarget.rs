@@ -24,6 +24,9 @@ pub struct RetargetArgs {
     /// A JSON map naming the parts of INPUT's joints the names do not tell (as --map).
     #[arg(long, value_name = "FILE.json")]
     pub source_map: Option<PathBuf>,
+    /// Also draw a PNG of the character beside the source at a few frames (front and side).
+    #[arg(long, value_name = "FILE.png")]
+    pub picture: Option<PathBuf>,
 }
 
 /// The character to carry a motion onto, shared by `retarget` and `solve`.
@@ -50,6 +53,11 @@ pub struct OntoArgs {
 pub fn run(args: &RetargetArgs, quiet: bool) -> anyhow::Result<()> {
     let Some(character) = &args.onto.character else { bail!("retarget needs --onto CHARACTER") };
     check_output(&args.output, &[&args.input, character])?;
+    if let Some(p) = &args.picture
+        && [&args.input, character].iter().any(|i| p.exists() && same_file(i, p))
+    {
+        bail!("{}: refusing to overwrite an input", p.display());
+    }
     let options = ReadOptions::default();
     let (_, contents) = super::load(&args.input, args.skeleton.as_deref(), &options)?;
     super::print_warnings(&args.input, super::warnings(&contents), quiet);
@@ -59,6 +67,10 @@ pub fn run(args: &RetargetArgs, quiet: bool) -> anyhow::Result<()> {
     let source_map = args.source_map.as_deref().map(read_map).transpose()?.unwrap_or_default();
     let (target, out) = onto(&source.skeleton, &source.motion, &args.onto, source_map, quiet)?;
     write(&target, &out.motion, &args.output)?;
+    if let Some(path) = &args.picture {
+        let title = format!("{} onto {}", args.input.display(), character.display());
+        crate::plot::retarget_picture(path, (&source.skeleton, &source.motion), (&target, &out.motion), &title)?;
+    }
     if !quiet {
         eprintln!(
             "retargeted {} frames at {} Hz onto {} into {}",
@@ -77,11 +89,15 @@ pub fn check_output(output: &Path, inputs: &[&Path]) -> anyhow::Result<()> {
         bail!("{}: write the animation as .bvh, .fbx, .glb or .gltf", output.display());
     }
     for input in inputs {
-        if output.exists() && matches!((input.canonicalize(), output.canonicalize()), (Ok(a), Ok(b)) if a == b) {
+        if output.exists() && same_file(input, output) {
             bail!("{}: refusing to overwrite an input", output.display());
         }
     }
     Ok(())
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
 }
 
 /// Carries `motion` of `source` onto the character of `args` (which must name one),
