@@ -1,6 +1,6 @@
-"""Operators: Import Markers, Solve Selected, Solve onto Armature, Export. They turn properties into keyword
-arguments, call the native library (``native.py``, ctypes over libmocap_capi) and build the
-scene with ``scene.py``. Errors go to ``self.report``."""
+"""Operators: Import Markers, Solve Selected, Solve onto Armature, Export. They turn
+properties into keyword arguments, call the native library (``native.py``, ctypes over
+libmocap_capi) and build the scene with ``scene.py``. Errors go to ``self.report``."""
 
 import json
 import os
