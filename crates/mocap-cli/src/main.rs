@@ -100,13 +100,18 @@ enum Command {
     /// captured markers and calibrates the skeleton and marker offsets on the take; the Holden
     /// baseline (--solver holden) solves frame by frame with the mean marker configuration.
     /// The capture is solved at the model's rate and the animation resampled back to the
-    /// capture's.
+    /// capture's. With --out-dir, many takes are solved in parallel as a batch: one progress
+    /// bar, a line per take, a summary table (and --report JSON); a take that fails is
+    /// reported and the rest go on, and the exit status is 1 if any failed.
     #[command(after_help = "Examples:\n  \
                             mocap solve formats-testdata/solve/synthetic_cmu41_martial_raw.c3d martial.bvh\n  \
                             mocap solve take.c3d take.fbx --model holden/\n  \
                             mocap solve take.trc take.glb --units mm\n  \
                             mocap solve pig.c3d pig.fbx --markerset plug-in-gait\n  \
-                            mocap solve take.c3d take.fbx --markerset formats-testdata/suits/segments_only.json")]
+                            mocap solve take.c3d take.fbx --markerset formats-testdata/suits/segments_only.json\n  \
+                            mocap solve takes/ --out-dir solved/ --format fbx --report batch.json\n  \
+                            mocap solve shoot/*.c3d --out-dir solved/ --skip-existing --jobs 2\n  \
+                            mocap solve archive/ --out-dir solved/ --shard 3/16")]
     Solve(cmd::solve::SolveArgs),
     /// Carry an animation onto the animator's own character (any skeleton we read).
     ///

@@ -1,5 +1,6 @@
 //! One module per subcommand, each a short call into the library.
 
+pub mod batch;
 pub mod convert;
 pub mod eval;
 pub mod info;

@@ -3,7 +3,6 @@
 //! written as BVH, FBX or glTF/GLB, with optional clean markers, a JSON report and the error
 //! against a ground truth.
 
-use super::print_warnings;
 use anyhow::{Context, bail};
 use clap::Args;
 use mocap_core::MarkerTake;
@@ -13,14 +12,17 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct SolveArgs {
-    /// The capture: a labelled .c3d or .trc file in one of the shipped suits (chosen by its
-    /// labels: cmu41, plug-in-gait, production53, paper56, optitrack-baseline,
-    /// motion-analysis, qualisys-anatomical) or one described with --markerset; a
-    /// `Subject:` prefix is ignored.
-    pub input: PathBuf,
-    /// The animation to write: .bvh, .fbx, .glb or .gltf (FBX and glTF also carry the
-    /// input markers, to compare in a DCC).
-    pub output: PathBuf,
+    /// The capture and the animation to write: TAKE OUTPUT. TAKE is a labelled .c3d or .trc
+    /// file in one of the shipped suits (chosen by its labels: cmu41, plug-in-gait,
+    /// production53, paper56, optitrack-baseline, motion-analysis, qualisys-anatomical) or
+    /// one described with --markerset (a `Subject:` prefix is ignored); OUTPUT is .bvh, .fbx,
+    /// .glb or .gltf (FBX and glTF also carry the input markers, to compare in a DCC). With
+    /// --out-dir, every path is a take or a folder of takes (searched recursively), solved
+    /// as a batch.
+    #[arg(required = true, value_name = "TAKE OUTPUT | TAKES")]
+    pub paths: Vec<PathBuf>,
+    #[command(flatten)]
+    pub batch: super::batch::BatchArgs,
     /// Which solver: mocap-solver (the network: skeleton, marker configuration and motion
     /// from the markers) or holden (the 2018 per-frame baseline with the training set's
     /// mean marker configuration).
@@ -73,14 +75,23 @@ fn parse_solver(s: &str) -> Result<SolverKind, String> {
 }
 
 pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
-    if !Format::from_path(&args.output).is_some_and(Format::is_animation_format) {
-        bail!("{}: solve writes an animated skeleton: use .bvh, .fbx, .glb or .gltf", args.output.display());
+    if args.batch.out_dir.is_some() {
+        return super::batch::run(args, quiet);
     }
-    for out in [Some(&args.output), args.markers_out.as_ref(), args.report.as_ref(), args.picture.as_ref()]
-        .into_iter()
-        .flatten()
+    let [input, output] = args.paths.as_slice() else {
+        bail!(
+            "solve takes TAKE OUTPUT ({} paths given); to solve several takes, name a folder with --out-dir",
+            args.paths.len()
+        );
+    };
+    args.batch.check_single()?;
+    if !Format::from_path(output).is_some_and(Format::is_animation_format) {
+        bail!("{}: solve writes an animated skeleton: use .bvh, .fbx, .glb or .gltf", output.display());
+    }
+    for out in
+        [Some(output), args.markers_out.as_ref(), args.report.as_ref(), args.picture.as_ref()].into_iter().flatten()
     {
-        if out.exists() && same_file(&args.input, out) {
+        if out.exists() && same_file(input, out) {
             bail!("{}: refusing to overwrite the input", out.display());
         }
     }
@@ -89,32 +100,88 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     {
         bail!("{}: clean markers are written as .c3d or .trc", m.display());
     }
-    let options = ReadOptions { unit: args.input_conventions.units, up: args.input_conventions.up };
-    let file = mocap_formats::read_markers(&args.input, &options).map_err(|e| super::with_path(e, &args.input))?;
-    print_warnings(&args.input, &file.warnings, quiet);
-    let model = match &args.model {
+    let model = load_model(args)?;
+    let say = |line: String| {
+        if !quiet {
+            eprintln!("{line}");
+        }
+    };
+    solve_take(&model, input, output, args, PerTake::Written, quiet, &say).map(drop)
+}
+
+/// The model `--model` or `--solver` names.
+pub fn load_model(args: &SolveArgs) -> anyhow::Result<Model> {
+    Ok(match &args.model {
         Some(dir) => Model::load(dir)?,
         None => Model::embedded(args.solver)?,
-    };
+    })
+}
+
+/// Whether a solve writes the per-take extras `args` names (--markers-out, --report,
+/// --picture, --truth): a single solve does, a batch's takes do not (its --report is the
+/// batch's).
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum PerTake {
+    Written,
+    Left,
+}
+
+/// What a solve of one take came to, for a batch's summary.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Solved {
+    /// The suit solved as.
+    pub suit: String,
+    pub frames: usize,
+    pub frame_rate: f64,
+    pub residual_median_m: f32,
+    pub residual_p95_m: f32,
+    pub share_of_frames_over: f32,
+}
+
+/// Solves `input` into `output` with the extra outputs `args` asks for, saying what it
+/// did through `say` (warnings and the summary lines; the `--onto` table goes to stdout
+/// unless `quiet`): the one path single solves and batches share, so a batch writes what
+/// separate runs would, byte for byte.
+pub fn solve_take(
+    model: &Model,
+    input: &Path,
+    output: &Path,
+    args: &SolveArgs,
+    extras: PerTake,
+    quiet: bool,
+    say: &dyn Fn(String),
+) -> anyhow::Result<Solved> {
+    fn wanted(path: &Option<PathBuf>, extras: PerTake) -> Option<&PathBuf> {
+        path.as_ref().filter(|_| extras == PerTake::Written)
+    }
+    let (markers_out, report_path, picture, truth) = (
+        wanted(&args.markers_out, extras),
+        wanted(&args.report, extras),
+        wanted(&args.picture, extras),
+        wanted(&args.truth, extras),
+    );
+    let options = ReadOptions { unit: args.input_conventions.units, up: args.input_conventions.up };
+    let file = mocap_formats::read_markers(input, &options).map_err(|e| super::with_path(e, input))?;
+    for w in file.warnings.iter() {
+        say(format!("mocap: warning: {}: {w}", input.display()));
+    }
     let suit = args.markerset.as_deref().map(mocap_solver::io::read_suit).transpose()?;
     let solved = model
         .solve_capture(&file.take, &SolveOptions { smoothing: !args.no_smoothing, suit })
-        .with_context(|| format!("{}: cannot solve", args.input.display()))?;
-    if !quiet {
-        for warning in solved.warnings() {
-            eprintln!("mocap: warning: {}: {warning}", args.input.display());
-        }
+        .with_context(|| format!("{}: cannot solve", input.display()))?;
+    for warning in solved.warnings() {
+        say(format!("mocap: warning: {}: {warning}", input.display()));
     }
     let residuals = solved.residuals(&file.take)?;
     // The capture as solved (turned upright, rescaled, where the body overruled the file).
-    let input = solved.oriented(&file.take);
+    let input_take = solved.oriented(&file.take);
     // Clean markers are as large as the capture: made only when asked for.
     let clean =
-        (args.markers_out.is_some() || args.report.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
+        (markers_out.is_some() || report_path.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
     // The animation written: the solve itself, or carried onto the animator's character.
     let character = match &args.onto.character {
         Some(path) => {
-            super::retarget::check_output(&args.output, &[path])?;
+            super::retarget::check_output(output, &[path])?;
             let (skeleton, out) =
                 super::retarget::onto(&solved.skeleton, &solved.motion, &args.onto, Default::default(), quiet)?;
             Some((skeleton, out.motion))
@@ -123,39 +190,37 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let (skeleton, motion) = character.as_ref().map_or((&solved.skeleton, &solved.motion), |(s, m)| (s, m));
     let write = |path: &Path, clean: &MarkerTake| {
-        mocap_formats::write_solve(skeleton, motion, Some(&input), clean, path, &WriteOptions::default())
+        mocap_formats::write_solve(skeleton, motion, Some(&input_take), clean, path, &WriteOptions::default())
             .with_context(|| format!("{}: cannot write", path.display()))
     };
     // The output is an animation format (checked above): it never holds clean markers.
-    write(&args.output, &input)?;
-    if let (Some(path), Some(clean)) = (&args.markers_out, &clean) {
+    write(output, &input_take)?;
+    if let (Some(path), Some(clean)) = (markers_out, &clean) {
         write(path, &clean.take)?;
     }
-    if let (Some(path), Some(clean)) = (&args.report, &clean) {
-        let json = serde_json::to_string_pretty(&report(&args.input, &solved, clean, &residuals))
-            .expect("a report serialises");
+    if let (Some(path), Some(clean)) = (report_path, &clean) {
+        let json =
+            serde_json::to_string_pretty(&report(input, &solved, clean, &residuals)).expect("a report serialises");
         mocap_formats::write_atomically(path, |out| {
             use std::io::Write;
             out.write_all(json.as_bytes()).map_err(mocap_formats::Error::from)
         })
         .with_context(|| format!("{}: cannot write", path.display()))?;
     }
-    if !quiet {
-        eprintln!(
-            "solved {} frames at {} Hz with {} into {}; {}",
-            solved.motion.frame_count(),
-            solved.motion.frame_rate,
-            solved.solver.name(),
-            args.output.display(),
-            solved.suit.summary()
-        );
-        let kind = if residuals.frames_over(FLAG_RESIDUAL).is_empty() { "" } else { "mocap: warning: " };
-        eprintln!("{kind}{}: {}", args.input.display(), residuals.summary());
+    say(format!(
+        "solved {} frames at {} Hz with {} into {}; {}",
+        solved.motion.frame_count(),
+        solved.motion.frame_rate,
+        solved.solver.name(),
+        output.display(),
+        solved.suit.summary()
+    ));
+    let kind = if residuals.frames_over(FLAG_RESIDUAL).is_empty() { "" } else { "mocap: warning: " };
+    say(format!("{kind}{}: {}", input.display(), residuals.summary()));
+    if let Some(path) = picture {
+        crate::plot::solve_picture(path, &input_take, &solved.skeleton, &solved.motion, &input.display().to_string())?;
     }
-    if let Some(path) = &args.picture {
-        crate::plot::solve_picture(path, &input, &solved.skeleton, &solved.motion, &args.input.display().to_string())?;
-    }
-    if let Some(truth) = &args.truth {
+    if let Some(truth) = truth {
         let (truth_skeleton, truth_motion) = match &args.truth_skeleton {
             Some(asf) => mocap_formats::read_amc(truth, asf, &options).map(|f| (f.skeleton, f.motion)),
             None => mocap_formats::read_skeletal(truth, &options).map(|f| (f.skeleton, f.motion)),
@@ -181,7 +246,14 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
             .collect();
         println!("bone lengths, solve/truth (mm): {}", bones.join(", "));
     }
-    Ok(())
+    Ok(Solved {
+        suit: solved.suit.name.clone(),
+        frames: solved.motion.frame_count(),
+        frame_rate: solved.motion.frame_rate,
+        residual_median_m: residuals.median,
+        residual_p95_m: residuals.p95,
+        share_of_frames_over: residuals.share_over(FLAG_RESIDUAL),
+    })
 }
 
 /// What `--report` writes.
