@@ -2,13 +2,18 @@
 # Issue #25's batch benchmark: 200 synthetic takes (`mocap synth --preview 200`) solved
 #  1. in one batch (`mocap solve TAKES --out-dir`, two at once),
 #  2. as 200 separate `mocap solve` runs, two at a time (xargs -P 2),
-#  3. through Slurm: a single-node Slurm of Debian's packages (slurmctld, slurmd, munge),
+#  3. as the OpenCue job farm/opencue/solve_outline.py makes: the job specification is
+#     serialised by PyOutline itself ($MOCAP_OPENCUE_PYTHON: a Python with
+#     `opencue-pyoutline packaging`), then each of its frames' commands is run as RQD runs
+#     it, with #IFRAME# set (no Cuebot here),
+#  4. through Slurm: a single-node Slurm of Debian's packages (slurmctld, slurmd, munge),
 #     started here and stopped at the end, running farm/slurm/solve.sbatch as a 4-task
 #     array job,
-# and checks that the three give the same files, byte for byte.
+# and checks that all of them give the same files, byte for byte.
 #
 # Usage: bench/batch/run.sh [OUTDIR]  (Slurm needs root and `apt-get install slurmd
-# slurmctld slurm-client munge`; without them step 3 is skipped with a message)
+# slurmctld slurm-client munge`; without them, or without PyOutline, that step is skipped
+# with a message)
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
 root=$PWD
@@ -37,6 +42,28 @@ print(f"batch:    {t1 - t0:7.1f} s  {n / (t1 - t0):6.2f} takes/s  {frames / (t1 
 print(f"separate: {t2 - t1:7.1f} s  {n / (t2 - t1):6.2f} takes/s  {frames / (t2 - t1):8.0f} frames/s")
 PYEOF
 diff -rq "$out/batch" "$out/single" && echo "batch and separate runs: the same $count files, byte for byte"
+
+cue_python=${MOCAP_OPENCUE_PYTHON:-python3}
+if "$cue_python" -c "import outline" 2> /dev/null; then
+    "$cue_python" farm/opencue/solve_outline.py "$out/takes" "$out/opencue" --shards 4 --mocap "$mocap" --print \
+        -- --format bvh > "$out/opencue.xml"
+    t5=$(date +%s.%N)
+    python3 - "$out/opencue.xml" <<'PYEOF'
+import subprocess, sys, xml.etree.ElementTree as ET
+layer = ET.parse(sys.argv[1]).getroot().find("job/layers/layer")
+first, last = map(int, layer.findtext("range").split("-"))
+cmd = layer.findtext("cmd")
+assert "--shard #IFRAME#/4" in cmd, cmd
+log = open(sys.argv[1] + ".log", "w")
+procs = [subprocess.Popen(cmd.replace("#IFRAME#", str(f)), shell=True, stdout=log, stderr=log) for f in range(first, last + 1)]
+sys.exit(max(p.wait() for p in procs))
+PYEOF
+    t6=$(date +%s.%N)
+    python3 -c "import sys; a, b, n = map(float, sys.argv[1:]); print(f'opencue:  {b - a:7.1f} s  {n / (b - a):6.2f} takes/s (4 frames of one layer, run as RQD would)')" "$t5" "$t6" "$count"
+    diff -rq -x 'report-*' "$out/batch" "$out/opencue" && echo "batch and the OpenCue job's frames: the same $count files, byte for byte"
+else
+    echo "SKIPPED: OpenCue job (set MOCAP_OPENCUE_PYTHON to a Python with opencue-pyoutline and packaging)"
+fi
 
 if [ "$(id -u)" != 0 ] || ! command -v slurmctld > /dev/null || ! command -v munged > /dev/null; then
     echo "SKIPPED: Slurm (needs root and Debian's slurmd slurmctld slurm-client munge)"
@@ -73,7 +100,12 @@ CONF
 export SLURM_CONF=$slurm/slurm.conf
 slurmctld -f "$SLURM_CONF"
 slurmd -f "$SLURM_CONF"
-stop() { kill "$(cat "$slurm/run/slurmd.pid" 2>/dev/null)" "$(cat "$slurm/run/slurmctld.pid" 2>/dev/null)" 2> /dev/null || true; [ -n "${started_munge:-}" ] && pkill munged || true; }
+stop() {
+    scontrol shutdown > /dev/null 2>&1 || true
+    for _ in $(seq 20); do pgrep -f "slurm(ctld|d) -f $SLURM_CONF" > /dev/null || break; sleep 0.5; done
+    pkill -f "slurm(ctld|d) -f $SLURM_CONF" 2> /dev/null || true
+    if [ -n "${started_munge:-}" ]; then pkill munged || true; fi
+}
 trap stop EXIT
 for _ in $(seq 30); do sinfo -h -o %T 2> /dev/null | grep -q idle && break; sleep 1; done
 sinfo
