@@ -37,7 +37,7 @@ pub struct OntoArgs {
     /// output applies to the character by name. Its rest pose is the file's first frame for
     /// FBX and glTF (a character without animation: its rest pose), the zero-rotation pose
     /// for BVH and ASF.
-    #[arg(long = "onto", value_name = "CHARACTER", required = false)]
+    #[arg(long = "onto", value_name = "CHARACTER")]
     pub character: Option<PathBuf>,
     /// A JSON map from the character's joint names to body24 parts, for joints the names do
     /// not tell, e.g. {"leg_joint_L_1": "left_hip", "leg_joint_L_2": "left_knee"} (parts:
