@@ -3,6 +3,7 @@
 //! beside the shipped baseline prints, reports and plots what it says. Errors on bad input
 //! are checked without the shared data.
 
+use mocap_solver::training::TrainDevice;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -215,4 +216,20 @@ fn eval_and_train_say_what_is_wrong() {
     let out = mocap(&["train", "--data", empty.to_str().unwrap(), "--out", tmp.path().join("m").to_str().unwrap()]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && stderr.contains("no .mcshard files"), "{stderr}");
+
+    // A GPU device whose backend this build lacks is refused, saying how to build it in.
+    for device in TrainDevice::ALL.into_iter().filter(|d| !d.compiled_in()) {
+        let out = mocap(&[
+            "train",
+            "--data",
+            empty.to_str().unwrap(),
+            "--out",
+            tmp.path().join("m").to_str().unwrap(),
+            "--device",
+            device.name(),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let how = format!("--features {device}");
+        assert!(!out.status.success() && stderr.contains(&how) && !stderr.contains("panicked"), "{stderr}");
+    }
 }

@@ -26,7 +26,7 @@ use crate::normalise::{
 };
 use crate::registration::{FrameChoice, ReferenceLayout, ReliabilityModel, RigidTransform};
 use crate::smoothing::SavitzkyGolay;
-use crate::training::{Loss, Progress, TrainReport, TrainingConfig, train, train_reliability};
+use crate::training::{Loss, Progress, TrainDevice, TrainReport, TrainingConfig, train, train_reliability};
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, MarkerSet, skin};
 use mocap_synth::shard::{Split, TakeRecord};
@@ -431,6 +431,8 @@ pub struct HoldenTraining {
     pub stride: usize,
     /// The smoothing saved as the model's default.
     pub smoothing: Option<SavitzkyGolay>,
+    /// Where F_MR and the network train.
+    pub device: TrainDevice,
 }
 
 impl Default for HoldenTraining {
@@ -449,6 +451,7 @@ impl Default for HoldenTraining {
                 .with_log_every(200),
             stride: 2,
             smoothing: Some(SavitzkyGolay::default()),
+            device: TrainDevice::Cpu,
         }
     }
 }
@@ -522,6 +525,7 @@ pub fn train_holden(
     recipe: &HoldenTraining,
     progress: &mut dyn FnMut(Stage, Option<Progress>),
 ) -> Result<(HoldenModel, HoldenTrainingReport), ModelError> {
+    let device = recipe.device.autodiff_device()?;
     let takes = set.split(Split::Train);
     if takes.is_empty() {
         return Err(ModelError::Incompatible("the data holds no training takes".into()));
@@ -535,7 +539,7 @@ pub fn train_holden(
         progress(Stage::Reliability, None);
         let examples = reliability_examples(set, &takes, &cleaned, recipe.stride);
         let (net, report) =
-            train_reliability(&examples, &recipe.reliability, &mut |p| progress(Stage::Reliability, Some(p)));
+            train_reliability(&examples, &recipe.reliability, &device, &mut |p| progress(Stage::Reliability, Some(p)));
         let score = validate_reliability(set, &net, &examples, recipe);
         Some((net, report, score))
     } else {
@@ -550,7 +554,7 @@ pub fn train_holden(
             .map_err(|e| ModelError::Incompatible(e.to_string()))?;
     preparation += t.elapsed().as_secs_f32();
 
-    let trained = train(&examples, Loss::L1, &recipe.network, &mut |p| progress(Stage::Network, Some(p)));
+    let trained = train(&examples, Loss::L1, &recipe.network, &device, &mut |p| progress(Stage::Network, Some(p)));
     let report = HoldenTrainingReport {
         takes: takes.len(),
         examples: examples.len(),
@@ -579,6 +583,7 @@ pub fn train_holden(
                          "batch_size": recipe.network.batch_size, "learning_rate": recipe.network.learning_rate,
                          "final_learning_rate": recipe.network.final_learning_rate },
             "stride": recipe.stride,
+            "device": recipe.device.name(),
             "report": &report,
         }),
     };

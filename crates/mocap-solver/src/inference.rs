@@ -138,6 +138,12 @@ pub enum ModelError {
     /// The model does not fit the data it is asked to solve.
     #[error("{0}")]
     Incompatible(String),
+    /// Training was asked for a device whose backend this build lacks.
+    #[error(
+        "this build cannot train on {0}: build with the `{0}` feature \
+         (`cargo build --release -p mocap-cli --features {0}`, or mocap-solver's `{0}` feature)"
+    )]
+    DeviceNotBuilt(crate::training::TrainDevice),
 }
 
 /// How F_MR and a constant predictor do on held-out examples.

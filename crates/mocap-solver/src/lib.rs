@@ -9,7 +9,10 @@ its released code.
 
 It depends on `mocap-core`, and on `mocap-synth` for its training shards, the marker set and
 the evaluation's corruption, never on file formats. Conventions are the core's: metres, Z up,
-seconds. The networks run on burn 0.22's pure-Rust CPU backend (`Device::flex()`).
+seconds. The networks run on burn 0.22's pure-Rust CPU backend (`Device::flex()`); training
+can run on burn's wgpu or CUDA backend instead ([`training::TrainDevice`], with the crate's
+`wgpu` or `cuda` feature), and the trained networks come back to the CPU to be saved and to
+solve.
 
 Normalisation: [`outliers`] (one window), [`registration`] (one window), [`normalise`] (a
 whole take, window by window). MoCap-Solver: [`skeletal`] (skeleton-aware operators),

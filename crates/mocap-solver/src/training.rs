@@ -1,15 +1,116 @@
 /*!
 The hand-written training loop of both per-frame networks (no `burn-train`: it pulls a
 terminal UI and system-metric crates). Adam, minibatches drawn with a seeded generator,
-inputs standardised with statistics of the training set.
+inputs standardised with statistics of the training set. [`TrainDevice`] says where the
+networks train: burn's CPU backend, or its wgpu or CUDA backend in a build with the crate's
+`wgpu` or `cuda` feature.
 */
 
 use crate::data::Examples;
-use crate::inference::{Network, ReliabilityNet};
+use crate::inference::{ModelError, Network, ReliabilityNet};
 use crate::model::{ResidualMlp, ResidualMlpConfig, Standardiser, matrix, values};
+use burn::module::{ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use std::time::Instant;
+
+/// Where networks are trained. The CPU (burn-flex) is the default and what the shipped models
+/// are trained and measured on; the GPU backends are compiled in by the crate's `wgpu` and
+/// `cuda` features. Weights are initialised on the CPU from the seed whatever the device, and
+/// trained networks come back to the CPU, where inference runs.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TrainDevice {
+    /// burn's pure-Rust CPU backend (`Device::flex()`).
+    #[default]
+    Cpu,
+    /// burn's wgpu backend on the default adapter (Vulkan, Metal or DX12; a discrete GPU
+    /// first): feature `wgpu`.
+    Wgpu,
+    /// burn's CUDA backend on the first CUDA device: feature `cuda`.
+    Cuda,
+}
+
+impl TrainDevice {
+    /// Every device, compiled in or not.
+    pub const ALL: [TrainDevice; 3] = [TrainDevice::Cpu, TrainDevice::Wgpu, TrainDevice::Cuda];
+
+    /// The name `--device` takes: `cpu`, `wgpu` or `cuda`.
+    pub fn name(self) -> &'static str {
+        match self {
+            TrainDevice::Cpu => "cpu",
+            TrainDevice::Wgpu => "wgpu",
+            TrainDevice::Cuda => "cuda",
+        }
+    }
+
+    /// Whether this build has the device's backend.
+    pub fn compiled_in(self) -> bool {
+        match self {
+            TrainDevice::Cpu => true,
+            TrainDevice::Wgpu => cfg!(feature = "wgpu"),
+            TrainDevice::Cuda => cfg!(feature = "cuda"),
+        }
+    }
+
+    /// [`Self::compiled_in`], as an error that says how to build with the backend.
+    ///
+    /// # Errors
+    /// [`ModelError::DeviceNotBuilt`] if the build lacks the backend.
+    pub fn available(self) -> Result<(), ModelError> {
+        if self.compiled_in() { Ok(()) } else { Err(ModelError::DeviceNotBuilt(self)) }
+    }
+
+    /// The autodiff device to train on.
+    ///
+    /// # Errors
+    /// [`ModelError::DeviceNotBuilt`] if the build lacks the backend.
+    pub fn autodiff_device(self) -> Result<Device, ModelError> {
+        let device = match self {
+            TrainDevice::Cpu => Device::flex(),
+            #[cfg(feature = "wgpu")]
+            TrainDevice::Wgpu => Device::wgpu(burn::tensor::DeviceKind::DefaultDevice),
+            #[cfg(feature = "cuda")]
+            TrainDevice::Cuda => Device::cuda(0usize),
+            // A backend this build lacks (no arm left with every feature on).
+            #[allow(unreachable_patterns)]
+            _ => return Err(ModelError::DeviceNotBuilt(self)),
+        };
+        Ok(device.autodiff())
+    }
+}
+
+impl std::fmt::Display for TrainDevice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for TrainDevice {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<TrainDevice, String> {
+        TrainDevice::ALL
+            .into_iter()
+            .find(|d| d.name().eq_ignore_ascii_case(s))
+            .ok_or_else(|| format!("{s:?}: expected cpu, wgpu or cuda"))
+    }
+}
+
+/// `model`, built on the CPU's autodiff device, on the training `device`. Its weights are
+/// drawn on the CPU first, in the module's order: burn draws a lazy parameter where it is
+/// first used, and one moved before that on the new device, so a seed would otherwise give
+/// other weights on a GPU.
+pub(crate) fn onto_device<M: Module>(model: M, device: &Device) -> M {
+    struct DrawWeights;
+    impl ModuleVisitor for DrawWeights {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            param.val();
+        }
+    }
+    model.visit(&mut DrawWeights);
+    // `fork` keeps the parameters trainable where they move.
+    model.fork(device)
+}
 
 /// What a network is trained to minimise.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -72,7 +173,7 @@ pub struct TrainReport {
 /// A trained network with the input and target standardisations it was trained with.
 #[derive(Debug)]
 pub struct Trained {
-    /// The network (on a plain device: no autodiff).
+    /// The network (on the CPU, without autodiff).
     pub model: ResidualMlp,
     /// Input standardisation.
     pub inputs: Standardiser,
@@ -123,15 +224,21 @@ pub struct Progress {
     pub loss: f32,
 }
 
-/// Trains a [`ResidualMlp`] on `train`, calling `progress` every `log_every` steps.
+/// Trains a [`ResidualMlp`] on `train` on the autodiff `device`
+/// ([`TrainDevice::autodiff_device`]), calling `progress` every `log_every` steps.
 ///
 /// # Panics
 /// If `train` is empty.
-pub fn train(train: &Examples, kind: Loss, config: &TrainingConfig, progress: &mut dyn FnMut(Progress)) -> Trained {
+pub fn train(
+    train: &Examples,
+    kind: Loss,
+    config: &TrainingConfig,
+    device: &Device,
+    progress: &mut dyn FnMut(Progress),
+) -> Trained {
     assert!(!train.is_empty(), "no training examples");
-    let device = Device::flex();
-    let autodiff = device.clone().autodiff();
-    device.seed(config.seed);
+    let cpu = Device::flex();
+    cpu.seed(config.seed);
     let inputs = Standardiser::fit(&train.inputs, train.input_width);
     let targets = match kind {
         Loss::BinaryCrossEntropy => {
@@ -149,7 +256,7 @@ pub fn train(train: &Examples, kind: Loss, config: &TrainingConfig, progress: &m
     let mlp = ResidualMlpConfig::new(train.input_width, train.target_width)
         .with_hidden(config.hidden)
         .with_blocks(config.blocks);
-    let mut model = mlp.init(&autodiff);
+    let mut model = onto_device(mlp.init(&cpu.clone().autodiff()), device);
     let mut optimizer = AdamConfig::new().init();
     let mut rng = SplitMix(config.seed ^ 0x5EED);
     let mut report = TrainReport { parameters: model.num_params(), ..Default::default() };
@@ -166,8 +273,8 @@ pub fn train(train: &Examples, kind: Loss, config: &TrainingConfig, progress: &m
         let indices: Vec<usize> =
             (0..config.batch_size.min(data.len())).map(|_| (rng.next() % data.len() as u64) as usize).collect();
         let (x, y) = data.gather(&indices);
-        let x = matrix(x, data.input_width, &autodiff); // [batch, input]
-        let y = matrix(y, data.target_width, &autodiff); // [batch, output]
+        let x = matrix(x, data.input_width, device); // [batch, input]
+        let y = matrix(y, data.target_width, device); // [batch, output]
         let l = loss(kind, model.forward(x), y); // [1]
         acc += values(l.clone().detach())[0];
         acc_n += 1;
@@ -184,21 +291,22 @@ pub fn train(train: &Examples, kind: Loss, config: &TrainingConfig, progress: &m
     report.seconds = start.elapsed().as_secs_f32();
     report.steps = steps_done;
     report.step_ms = 1000.0 * report.seconds / steps_done.max(1) as f32;
-    Trained { model: model.valid(), inputs, targets, report }
+    Trained { model: model.valid().to_device(&cpu), inputs, targets, report }
 }
 
 /// Trains F_MR, the marker-reliability network both solvers register with, on its examples
 /// ([`crate::data::reliability_examples`]): binary cross-entropy, the run's size from
-/// `config`.
+/// `config`, on the autodiff `device`.
 ///
 /// # Panics
 /// If `examples` is empty.
 pub fn train_reliability(
     examples: &Examples,
     config: &TrainingConfig,
+    device: &Device,
     progress: &mut dyn FnMut(Progress),
 ) -> (ReliabilityNet, TrainReport) {
-    let trained = train(examples, Loss::BinaryCrossEntropy, config, progress);
+    let trained = train(examples, Loss::BinaryCrossEntropy, config, device, progress);
     let report = trained.report.clone();
     (ReliabilityNet(Network::new(trained, config.hidden, config.blocks)), report)
 }

@@ -12,7 +12,7 @@ use mocap_solver::inference::{Network, ReliabilityNet, local_rotations, orthogon
 use mocap_solver::normalise::Normalisation;
 use mocap_solver::outliers::OutlierStrategy;
 use mocap_solver::registration::ReliabilityModel;
-use mocap_solver::training::{Loss, TrainingConfig, train};
+use mocap_solver::training::{Loss, TrainDevice, TrainingConfig, train};
 use mocap_synth::shard::Split;
 
 fn decreased(losses: &[(usize, f32)]) -> bool {
@@ -68,7 +68,8 @@ fn reliability_smoke_training_lowers_the_loss_and_beats_a_constant() {
     // Trained on the first takes' frames, scored on the last ones'.
     let (train_ex, held_out) = ex.split_at(ex.len() - 300);
     let config = tiny(400).with_hidden(128).with_learning_rate(3e-3).with_final_learning_rate(3e-4);
-    let trained = train(&train_ex, Loss::BinaryCrossEntropy, &config, &mut |_| {});
+    let trained =
+        train(&train_ex, Loss::BinaryCrossEntropy, &config, &TrainDevice::Cpu.autodiff_device().unwrap(), &mut |_| {});
     eprintln!("F_MR smoke: {:?}", trained.report.losses);
     assert!(decreased(&trained.report.losses), "{:?}", trained.report.losses);
     let net = ReliabilityNet(Network::new(trained, 128, 1));

@@ -11,6 +11,7 @@ use mocap_solver::data::TakeSet;
 use mocap_solver::normalise::RegistrationStrategy;
 use mocap_solver::outliers::OutlierStrategy;
 use mocap_solver::solver::{SolverTraining, train_mocap_solver};
+use mocap_solver::training::{TrainDevice, TrainReport};
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -53,9 +54,11 @@ pub struct TrainArgs {
     /// Train on at most this many takes of the train split (spread over it); 0: all.
     #[arg(long, default_value_t = 0)]
     pub max_takes: usize,
-    /// Holden: optimiser steps of the baseline network.
-    #[arg(long, default_value_t = HoldenTraining::default().network.steps)]
-    pub steps: usize,
+    /// Optimiser steps. Holden: of the baseline network (default 100000). MoCap-Solver: of
+    /// each stage, with no time budget, so a run repeats step for step (on another device
+    /// too); not with --minutes (default: the recipe's steps and time budgets).
+    #[arg(long)]
+    pub steps: Option<usize>,
     /// Optimiser steps of F_MR.
     #[arg(long, default_value_t = HoldenTraining::default().reliability.steps)]
     pub reliability_steps: usize,
@@ -80,6 +83,11 @@ pub struct TrainArgs {
     /// Seed of the initialisation and minibatch order.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Where the networks train: cpu (burn-flex, the shipped models'), wgpu (Vulkan, Metal or
+    /// DX12) or cuda. The GPU backends need a build with `--features wgpu` or `cuda`; the
+    /// model is saved from the CPU and solves there either way.
+    #[arg(long, default_value = "cpu", value_parser = parse_device)]
+    pub device: TrainDevice,
 }
 
 pub fn parse_outliers(s: &str) -> Result<OutlierStrategy, String> {
@@ -104,6 +112,13 @@ fn parse_solver(s: &str) -> Result<SolverKind, String> {
     s.parse()
 }
 
+/// A device this build can train on, so a missing backend is refused before data loads.
+fn parse_device(s: &str) -> Result<TrainDevice, String> {
+    let device: TrainDevice = s.parse()?;
+    device.available().map_err(|e| e.to_string())?;
+    Ok(device)
+}
+
 pub fn run(args: &TrainArgs, quiet: bool) -> anyhow::Result<()> {
     if args.out.exists() && !args.force {
         bail!("{}: already exists (pass --force to replace it)", args.out.display());
@@ -126,10 +141,14 @@ fn run_mocap_solver(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Res
     recipe.direct = args.direct;
     recipe.aggregate = !args.no_aggregate;
     recipe.max_takes = args.max_takes;
+    recipe.device = args.device;
     recipe.reliability = recipe.reliability.with_steps(args.reliability_steps).with_seed(args.seed);
     recipe.solver = recipe.solver.with_seed(args.seed);
-    if args.minutes > 0.0 {
-        recipe.scale_time(60.0 * args.minutes / recipe.budget_seconds());
+    match (args.steps, args.minutes > 0.0) {
+        (Some(_), true) => bail!("--steps and --minutes: give one (steps run without a time budget)"),
+        (Some(steps), false) => recipe.fix_steps(steps),
+        (None, true) => recipe.scale_time(60.0 * args.minutes / recipe.budget_seconds()),
+        (None, false) => {}
     }
     let checkpoints = args.checkpoints.clone().unwrap_or_else(|| {
         let name = args.out.file_name().map_or_else(|| "model".into(), |n| n.to_string_lossy().into_owned());
@@ -153,19 +172,14 @@ fn run_mocap_solver(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Res
     write_model_dir(&args.out, |dir| model.save(dir).map_err(anyhow::Error::from))?;
     if !quiet {
         eprintln!(
-            "trained on {} takes, {} windows ({:.0} s preparing them):",
-            report.takes, report.windows, report.preparation_seconds
+            "trained on {} takes, {} windows ({:.0} s preparing them) on {}:",
+            report.takes, report.windows, report.preparation_seconds, args.device
         );
+        if let Some(run) = &report.reliability {
+            eprintln!("  {}", stage_line("F_MR", run, false));
+        }
         for s in &report.stages {
-            eprintln!(
-                "  {:<9} {:>6} steps in {:>5.0} s ({:.1} ms/step), final loss {:.4}{}",
-                s.stage,
-                s.run.steps,
-                s.run.seconds,
-                s.run.step_ms,
-                s.run.losses.last().map_or(f32::NAN, |l| l.1),
-                if s.resumed { " (resumed)" } else { "" }
-            );
+            eprintln!("  {}", stage_line(&s.stage, &s.run, s.resumed));
         }
         eprintln!("wrote {} (checkpoints in {}, safe to delete)", args.out.display(), checkpoints.display());
     }
@@ -177,10 +191,12 @@ fn run_holden(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Result<()
     recipe.normalisation.outliers = args.outliers;
     recipe.normalisation.registration = args.registration;
     recipe.stride = args.stride;
+    recipe.device = args.device;
     recipe.reliability = recipe.reliability.with_steps(args.reliability_steps).with_seed(args.seed);
+    let steps = args.steps.unwrap_or(recipe.network.steps);
     recipe.network = recipe
         .network
-        .with_steps(args.steps)
+        .with_steps(steps)
         .with_hidden(args.hidden)
         .with_blocks(args.blocks)
         .with_batch_size(args.batch)
@@ -202,18 +218,26 @@ fn run_holden(args: &TrainArgs, set: &TakeSet, quiet: bool) -> anyhow::Result<()
     bar.finish_and_clear();
     write_model_dir(&args.out, |dir| model.save(dir).map_err(anyhow::Error::from))?;
     if !quiet {
-        eprintln!(
-            "trained on {} takes, {} examples: {} steps in {:.0} s ({:.1} ms/step), final loss {:.4}; wrote {}",
-            report.takes,
-            report.examples,
-            report.network.steps,
-            report.network.seconds,
-            report.network.step_ms,
-            report.network.losses.last().map_or(f32::NAN, |l| l.1),
-            args.out.display()
-        );
+        eprintln!("trained on {} takes, {} examples on {}:", report.takes, report.examples, args.device);
+        if let Some(run) = &report.reliability {
+            eprintln!("  {}", stage_line("F_MR", run, false));
+        }
+        eprintln!("  {}", stage_line("network", &report.network, false));
+        eprintln!("wrote {}", args.out.display());
     }
     Ok(())
+}
+
+/// One stage's line of the training summary (`bench/gpu/lavapipe.sh` reads the final losses).
+fn stage_line(stage: &str, run: &TrainReport, resumed: bool) -> String {
+    format!(
+        "{stage:<9} {:>6} steps in {:>5.0} s ({:.1} ms/step), final loss {:.4}{}",
+        run.steps,
+        run.seconds,
+        run.step_ms,
+        run.losses.last().map_or(f32::NAN, |l| l.1),
+        if resumed { " (resumed)" } else { "" }
+    )
 }
 
 /// Writes a model folder next to `out` and renames it into place, so a crash never leaves

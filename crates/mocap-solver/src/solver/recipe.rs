@@ -2,7 +2,7 @@
 
 use crate::encoders::NetworkSizes;
 use crate::normalise::Normalisation;
-use crate::training::{TrainReport, TrainingConfig};
+use crate::training::{TrainDevice, TrainReport, TrainingConfig};
 
 /// Frames per window of the shipped recipe.
 pub const TRAINING_WINDOW: usize = 16;
@@ -31,6 +31,8 @@ pub struct SolverTraining {
     pub aggregate: bool,
     /// At most this many training takes (spread over the split; 0: all).
     pub max_takes: usize,
+    /// Where F_MR, the encoders and the solver train.
+    pub device: TrainDevice,
 }
 
 impl Default for SolverTraining {
@@ -61,6 +63,7 @@ impl Default for SolverTraining {
             direct: false,
             aggregate: true,
             max_takes: 0,
+            device: TrainDevice::Cpu,
         }
     }
 }
@@ -70,6 +73,15 @@ impl SolverTraining {
     pub fn scale_time(&mut self, factor: f64) {
         for run in [&mut self.skeleton, &mut self.config, &mut self.motion, &mut self.solver] {
             run.max_seconds *= factor;
+        }
+    }
+
+    /// Every stage (not F_MR) runs `steps` optimiser steps with no time budget: a run that
+    /// repeats step for step on any machine or device.
+    pub fn fix_steps(&mut self, steps: usize) {
+        for run in [&mut self.skeleton, &mut self.config, &mut self.motion, &mut self.solver] {
+            run.steps = steps;
+            run.max_seconds = 0.0;
         }
     }
 

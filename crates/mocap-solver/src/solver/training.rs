@@ -17,7 +17,7 @@ use crate::normalise::{CleanedSpan, RegistrationInputs};
 use crate::pose_prior::PosePrior;
 use crate::refine::Refinement;
 use crate::registration::ReliabilityModel;
-use crate::training::{Progress, SplitMix, TrainReport, TrainingConfig, train_reliability};
+use crate::training::{Progress, SplitMix, TrainReport, TrainingConfig, onto_device, train_reliability};
 use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
@@ -99,12 +99,13 @@ pub(crate) fn fit<M: Module>(
     Ok((model, report, resumed))
 }
 
-/// Trains F_MR, the three encoders and the solver on the training takes of `set`.
-/// With `checkpoints`, each stage is saved there as it goes (every two minutes and when it
+/// Trains F_MR, the three encoders and the solver on the training takes of `set`, on
+/// `recipe.device`. With `checkpoints`, each stage is saved there as it goes (every two minutes and when it
 /// ends) and a later call with the same folder resumes where the last one stopped.
 ///
 /// # Errors
-/// If there are no training takes or a checkpoint cannot be written.
+/// If there are no training takes, the build lacks the device's backend or a checkpoint
+/// cannot be written.
 pub fn train_mocap_solver(
     set: &TakeSet,
     recipe: &SolverTraining,
@@ -118,7 +119,8 @@ pub fn train_mocap_solver(
 /// the ablations' variants) or trained (`None`).
 ///
 /// # Errors
-/// If there are no training takes or a checkpoint cannot be written.
+/// If there are no training takes, the build lacks the device's backend or a checkpoint
+/// cannot be written.
 pub fn train_mocap_solver_with(
     set: &TakeSet,
     recipe: &SolverTraining,
@@ -126,6 +128,7 @@ pub fn train_mocap_solver_with(
     reliability: Option<ReliabilityNet>,
     progress: &mut dyn FnMut(SolverStage, Option<Progress>),
 ) -> Result<(MocapSolverModel, SolverTrainingReport), ModelError> {
+    let device = recipe.device.autodiff_device()?;
     let mut takes = set.split(Split::Train);
     if takes.is_empty() {
         return Err(ModelError::Incompatible("the data holds no training takes".into()));
@@ -169,8 +172,9 @@ pub fn train_mocap_solver_with(
                 cleaned.iter().map(|passes| passes.first().map(|p| p.1.clone()).unwrap_or_default()).collect();
             let examples = reliability_examples(set, &takes, &first, 2);
             drop(first);
-            let (net, run) =
-                train_reliability(&examples, &recipe.reliability, &mut |p| progress(SolverStage::Reliability, Some(p)));
+            let (net, run) = train_reliability(&examples, &recipe.reliability, &device, &mut |p| {
+                progress(SolverStage::Reliability, Some(p))
+            });
             report.reliability = Some(run);
             if let Some(p) = &reliability_path {
                 net.0.save(p)?;
@@ -205,10 +209,11 @@ pub fn train_mocap_solver_with(
         config: Standardiser::fit(&windows.config, 3 * shape.markers * shape.slots),
         motion: Standardiser::fit(&windows.motion, shape.channels),
     };
-    let device = Device::flex().autodiff();
-    device.seed(recipe.solver.seed);
-    let mut nets = Networks::new(&shape, &recipe.sizes, recipe.direct, &device);
-    let trained = train_networks(&mut nets, &windows, &shape, &standardisers, set, recipe, &checkpoint, progress)?;
+    let cpu = Device::flex().autodiff();
+    cpu.seed(recipe.solver.seed);
+    let mut nets = onto_device(Networks::new(&shape, &recipe.sizes, recipe.direct, &cpu), &device);
+    let trained =
+        train_networks(&mut nets, &windows, &shape, &standardisers, set, recipe, &device, &checkpoint, progress)?;
     report.stages = trained;
 
     let card = SolverCard {
@@ -233,16 +238,18 @@ pub fn train_mocap_solver_with(
             "takes": report.takes,
             "windows": report.windows,
             "preparation_seconds": report.preparation_seconds,
+            "device": recipe.device.name(),
             "stages": &report.stages,
             "reliability": &report.reliability,
         }),
     };
-    let nets = nets.valid();
-    Ok((MocapSolverModel { card, nets, reliability, device: Device::flex() }, report))
+    let cpu = Device::flex();
+    let nets = nets.valid().to_device(&cpu);
+    Ok((MocapSolverModel { card, nets, reliability, device: cpu }, report))
 }
 
-/// The four training stages in order: encoders (skipped for `direct`), then the solver
-/// through the frozen decoders.
+/// The four training stages in order on the autodiff `device` (where `nets` are): encoders
+/// (skipped for `direct`), then the solver through the frozen decoders.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn train_networks(
     nets: &mut Networks,
@@ -251,21 +258,21 @@ pub(crate) fn train_networks(
     s: &Standardisers,
     set: &TakeSet,
     recipe: &SolverTraining,
+    device: &Device,
     checkpoint: &dyn Fn(SolverStage) -> Option<PathBuf>,
     progress: &mut dyn FnMut(SolverStage, Option<Progress>),
 ) -> Result<Vec<StageReport>, ModelError> {
-    let device = Device::flex().autodiff();
     let (j, m, t, ch) = (shape.joints, shape.markers, shape.window, shape.channels);
     let skel_w = 3 * j;
     let conf_w = 3 * m * shape.slots;
-    let joint_weights = part_weights(&set.meta.joint_body_parts, 3, &device);
-    let marker_weights = part_weights(&set.meta.marker_body_parts, 3, &device);
-    let config_weights = part_weights(&set.meta.marker_body_parts, 3 * shape.slots, &device);
+    let joint_weights = part_weights(&set.meta.joint_body_parts, 3, device);
+    let marker_weights = part_weights(&set.meta.marker_body_parts, 3, device);
+    let config_weights = part_weights(&set.meta.marker_body_parts, 3 * shape.slots, device);
     // Motion channels weighted by their joint's part.
     let motion_parts: Vec<u8> = (0..j)
         .flat_map(|joint| std::iter::repeat_n(set.meta.joint_body_parts[joint], if joint == 0 { 7 } else { 4 }))
         .collect();
-    let motion_weights = part_weights(&motion_parts, 1, &device);
+    let motion_weights = part_weights(&motion_parts, 1, device);
     let standardised = |values: &[f32], st: &Standardiser| {
         let mut v = values.to_vec();
         st.apply(&mut v);
@@ -276,7 +283,7 @@ pub(crate) fn train_networks(
     let motion_std = standardised(&w.motion, &s.motion);
     let mut input_std = standardised(&w.inputs, &s.input);
     input_std.iter_mut().for_each(|v| *v = v.clamp(-INPUT_BOUND, INPUT_BOUND));
-    let decoder = Decoder::new(shape, recipe.direct, s, &device);
+    let decoder = Decoder::new(shape, recipe.direct, s, device);
     let skin = skin_layout_of(set, shape);
     let mut reports = Vec::new();
 
@@ -304,7 +311,7 @@ pub(crate) fn train_networks(
     let to_std = |mut v: Vec<f32>, st: &Standardiser, width: usize| {
         st.apply(&mut v);
         let n = v.len() / width;
-        Tensor::<2>::from_data(TensorData::new(v, [n, width]), &device)
+        Tensor::<2>::from_data(TensorData::new(v, [n, width]), device)
     };
 
     if !recipe.direct {
@@ -380,14 +387,14 @@ pub(crate) fn train_networks(
             None,
             &|ae: &MotionAe, batch, rng| {
                 let n = batch.len();
-                let mut x = rows(&motion_std, t * ch, batch, &device).reshape([n, t, ch]);
+                let mut x = rows(&motion_std, t * ch, batch, device).reshape([n, t, ch]);
                 // Time reversal with probability 0.5, as the released code augments.
                 if rng.next() % 2 == 0 {
                     x = x.flip([1]);
                 }
-                let skel = rows(&skel_std, skel_w, batch, &device);
+                let skel = rows(&skel_std, skel_w, batch, device);
                 // The motion stage has no configuration: zeros of its width.
-                let conf_none = Tensor::<2>::zeros([n, conf_w], &device);
+                let conf_none = Tensor::<2>::zeros([n, conf_w], device);
                 let y = ae.decode(ae.encode(x.clone().swap_dims(1, 2)), skel.clone(), t).swap_dims(1, 2);
                 let d_y = decoder.real(skel.clone(), conf_none.clone(), y.clone());
                 let d_x = decoder.real(skel, conf_none, x.clone());
@@ -422,7 +429,7 @@ pub(crate) fn train_networks(
         Some(SOLVER_WEIGHT_DECAY),
         &|solver: &SolverNet, batch, _| {
             let n = batch.len();
-            let x = rows(&input_std, shape.input_width(), batch, &device);
+            let x = rows(&input_std, shape.input_width(), batch, device);
             let (zs, zc, zm) = solver.forward(x);
             let decoders = Networks {
                 skeleton: skeleton_ae.clone(),
@@ -437,14 +444,14 @@ pub(crate) fn train_networks(
             let config = d.config.clone().unsqueeze_dim::<5>(1).repeat_dim(1, k).reshape([n * k, m, shape.slots, 3]);
             let markers = skin.skin(rot, pos.clone(), config).reshape([n * k, 3 * m]) * CM;
             let every = |v: &[f32], width: usize| {
-                every_frame(rows(v, t * width, batch, &device).reshape([n * t, width, 1]), t, KINEMATIC_STRIDE)
+                every_frame(rows(v, t * width, batch, device).reshape([n * t, width, 1]), t, KINEMATIC_STRIDE)
                     .reshape([n * k, width])
                     * CM
             };
             let (clean, joints) = (every(&w.clean, 3 * m), every(&w.joints, 3 * j));
-            let motion = rows(&motion_std, t * ch, batch, &device).reshape([n * t, ch]);
-            let skel_t = rows(&skel_std, skel_w, batch, &device);
-            let conf_t = rows(&conf_std, conf_w, batch, &device);
+            let motion = rows(&motion_std, t * ch, batch, device).reshape([n * t, ch]);
+            let skel_t = rows(&skel_std, skel_w, batch, device);
+            let conf_t = rows(&conf_std, conf_w, batch, device);
             let real_skel = |v: Tensor<2>| decoder.skeleton.invert(v) * CM;
             let real_conf = |v: Tensor<2>| decoder.config.invert(v) * CM;
             weighted_smooth_l1(markers, clean, &marker_weights, BETA)
