@@ -202,42 +202,15 @@ pub fn solve_picture(
 ) -> anyhow::Result<()> {
     let frames = motion.frame_count().min(take.frames);
     anyhow::ensure!(frames > 0, "nothing to draw: the solve has no frames");
-    let picks: Vec<usize> = (0..4).map(|k| (k * (frames - 1)) / 3).collect();
     let n = take.labels.len();
-    draw_png(path, |root| {
-        let (head, body) = root.split_vertically(40);
-        head.titled(title, ("sans-serif", 20)).map_err(|e| anyhow::anyhow!("{e}"))?;
-        let panels = body.split_evenly((2, picks.len()));
-        for (view, axis) in [("front", 0usize), ("side", 1)] {
-            for (k, &f) in picks.iter().enumerate() {
-                let area = &panels[axis * picks.len() + k];
-                let world = motion.world_positions(skeleton, f);
-                let centre = world[0];
-                let horizontal =
-                    |p: mocap_core::Vec3| f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y });
-                let mut chart = ChartBuilder::on(area)
-                    .caption(format!("frame {f}, {view}"), ("sans-serif", 16))
-                    .margin(8)
-                    .build_cartesian_2d(-1.1f64..1.1, -0.1f64..2.1)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
-                let markers = (0..n).filter(|&m| take.valid[f * n + m]).map(|m| take.positions[f * n + m]);
-                chart
-                    .draw_series(
-                        markers
-                            .map(|p| Circle::new((horizontal(p), f64::from(p.z)), 3, RGBColor(120, 120, 120).filled())),
-                    )
-                    .map_err(|e| anyhow::anyhow!("{e}"))?;
-                let bones = skeleton.joints.iter().enumerate().filter_map(|(i, j)| j.parent.map(|p| (i, p)));
-                for (i, p) in bones {
-                    let line =
-                        [(horizontal(world[p]), f64::from(world[p].z)), (horizontal(world[i]), f64::from(world[i].z))];
-                    chart
-                        .draw_series(LineSeries::new(line, COLOURS[0].stroke_width(3)))
-                        .map_err(|e| anyhow::anyhow!("{e}"))?;
-                }
-            }
-        }
-        Ok(())
+    skeleton_views(path, title, frames, -1.1..1.1, 2.1, |chart, f, axis| {
+        let world = motion.world_positions(skeleton, f);
+        let view = View { axis, centre: world[0], shift: 0.0 };
+        let markers = (0..n).filter(|&m| take.valid[f * n + m]).map(|m| take.positions[f * n + m]);
+        chart
+            .draw_series(markers.map(|p| Circle::new(view.point(p), 3, RGBColor(120, 120, 120).filled())))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        draw_bones(chart, skeleton, &world, &view, COLOURS[0])
     })
 }
 
@@ -252,6 +225,32 @@ pub fn retarget_picture(
 ) -> anyhow::Result<()> {
     let frames = source.1.frame_count().min(target.1.frame_count());
     anyhow::ensure!(frames > 0, "nothing to draw: the motion has no frames");
+    skeleton_views(path, title, frames, -1.2..2.7, 2.3, |chart, f, axis| {
+        for ((skeleton, motion), shift, colour) in [(source, 0.0, RGBColor(120, 120, 120)), (target, 1.5, COLOURS[0])] {
+            let world = motion.world_positions(skeleton, f);
+            draw_bones(chart, skeleton, &world, &View { axis, centre: world[0], shift }, colour)?;
+        }
+        Ok(())
+    })
+}
+
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// Four frames spread over `frames`, front (top row) and side (bottom) views, each panel a
+/// chart `horizontal` metres wide and up to `top` metres high that `draw` fills for a frame
+/// and a view axis (0: X, front; 1: Y, side).
+fn skeleton_views(
+    path: &Path,
+    title: &str,
+    frames: usize,
+    horizontal: std::ops::Range<f64>,
+    top: f64,
+    mut draw: impl FnMut(&mut Chart, usize, usize) -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
     let picks: Vec<usize> = (0..4).map(|k| (k * (frames - 1)) / 3).collect();
     draw_png(path, |root| {
         let (head, body) = root.split_vertically(40);
@@ -259,32 +258,46 @@ pub fn retarget_picture(
         let panels = body.split_evenly((2, picks.len()));
         for (view, axis) in [("front", 0usize), ("side", 1)] {
             for (k, &f) in picks.iter().enumerate() {
-                let area = &panels[axis * picks.len() + k];
-                let mut chart = ChartBuilder::on(area)
+                let mut chart = ChartBuilder::on(&panels[axis * picks.len() + k])
                     .caption(format!("frame {f}, {view}"), ("sans-serif", 16))
                     .margin(8)
-                    .build_cartesian_2d(-1.2f64..2.7, -0.1f64..2.3)
+                    .build_cartesian_2d(horizontal.clone(), -0.1f64..top)
                     .map_err(|e| anyhow::anyhow!("{e}"))?;
-                for (n, ((skeleton, motion), shift)) in [(source, 0.0f32), (target, 1.5)].into_iter().enumerate() {
-                    let world = motion.world_positions(skeleton, f);
-                    let centre = world[0];
-                    let horizontal = |p: mocap_core::Vec3| {
-                        f64::from(if axis == 0 { p.x - centre.x } else { p.y - centre.y } + shift)
-                    };
-                    let colour = if n == 0 { RGBColor(120, 120, 120) } else { COLOURS[0] };
-                    for (i, j) in skeleton.joints.iter().enumerate() {
-                        let Some(p) = j.parent else { continue };
-                        let line = [
-                            (horizontal(world[p]), f64::from(world[p].z)),
-                            (horizontal(world[i]), f64::from(world[i].z)),
-                        ];
-                        chart
-                            .draw_series(LineSeries::new(line, colour.stroke_width(3)))
-                            .map_err(|e| anyhow::anyhow!("{e}"))?;
-                    }
-                }
+                draw(&mut chart, f, axis)?;
             }
         }
         Ok(())
     })
+}
+
+/// How a panel shows a world point: along X (front) or Y (side) from `centre`, moved
+/// `shift` metres right, against height.
+struct View {
+    axis: usize,
+    centre: mocap_core::Vec3,
+    shift: f32,
+}
+
+impl View {
+    fn point(&self, p: mocap_core::Vec3) -> (f64, f64) {
+        let across = if self.axis == 0 { p.x - self.centre.x } else { p.y - self.centre.y };
+        (f64::from(across + self.shift), f64::from(p.z))
+    }
+}
+
+/// Every bone of `skeleton` posed at `world`, as a line.
+fn draw_bones(
+    chart: &mut Chart,
+    skeleton: &mocap_core::Skeleton,
+    world: &[mocap_core::Vec3],
+    view: &View,
+    colour: RGBColor,
+) -> anyhow::Result<()> {
+    for (i, joint) in skeleton.joints.iter().enumerate() {
+        let Some(p) = joint.parent else { continue };
+        chart
+            .draw_series(LineSeries::new([view.point(world[p]), view.point(world[i])], colour.stroke_width(3)))
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    Ok(())
 }
