@@ -62,3 +62,31 @@ fn a_suit_given_only_by_segments_solves_the_production_take() {
     assert!(worst.1 < 0.02, "{}", residuals.summary());
     assert!(residuals.share_over(FLAG_RESIDUAL) < 0.25, "{}", residuals.summary());
 }
+
+#[test]
+fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
+    let (Some(input), Some(asf_amc)) =
+        (c3d("hdm05_HDM_dg_06-03_03_120.c3d"), mocap_testdata::shared("testdata/asf_amc"))
+    else {
+        return;
+    };
+    let options = ReadOptions::default();
+    let take = read_markers(&input, &options).unwrap().take;
+    let truth = mocap_formats::read_amc(
+        &asf_amc.join("hdm05_HDM_dg_06-03_03_120.amc"),
+        &asf_amc.join("hdm05_HDM_dg.asf"),
+        &options,
+    )
+    .unwrap();
+    let error = |anchor_prior: f32| {
+        let mut model = mocap_solver::solver::MocapSolverModel::embedded().unwrap();
+        model.card.refinement.anchor_prior = anchor_prior;
+        let solved = Model::MocapSolver(Box::new(model)).solve_capture(&take, &SolveOptions::default()).unwrap();
+        solved.error_against(&truth.skeleton, &truth.motion).unwrap().aligned_mm
+    };
+    // Measured: 16.2 mm with the network's skeleton, 11.2 anchored. (The anchors were
+    // measured on this take's Vicon solve, so this checks that they hold, not how well they
+    // carry to other takes: CMU 135_02, held out, went from 54.4 to 40.1 mm.)
+    let (free, anchored) = (error(0.0), error(mocap_solver::refine::ANATOMICAL_ANCHOR_FRAMES));
+    assert!(anchored < free - 3.0, "JPE against Vicon: {free:.1} mm free, {anchored:.1} mm anchored");
+}

@@ -77,6 +77,11 @@ pub struct Refinement {
     /// Chosen on the validation split; 1e-4 and more drag poses towards the mean.
     #[serde(default = "Refinement::default_pose_prior")]
     pub pose_prior: f32,
+    /// How many frames' worth the calibration holds each [`Anchor`] marker where the suit's
+    /// anatomy puts it from its joints (0: not at all, the shipped default; see
+    /// [`ANATOMICAL_ANCHOR_FRAMES`]).
+    #[serde(default)]
+    pub anchor_prior: f32,
 }
 
 impl Refinement {
@@ -92,6 +97,7 @@ impl Refinement {
         polish_iterations: 0,
         calibration_frames: 0,
         pose_prior: 0.0,
+        anchor_prior: 0.0,
     };
 
     fn default_calibration_prior() -> f32 {
@@ -128,9 +134,30 @@ impl Default for Refinement {
             polish_iterations: 1,
             calibration_frames: 1000,
             pose_prior: 1e-5,
+            anchor_prior: 0.0,
         }
     }
 }
+
+/// Where a marker sits from a joint, as a suit's anatomy has it (a knee marker on the
+/// epicondyle, level with the knee and about 6 cm out): what tells the calibration where a
+/// joint is and how long a bone is, where the markers alone leave a joint free to slide and
+/// the marker offsets to follow it (the network's 50 mm too long shanks of CMU 135_02).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Anchor {
+    /// The marker, in the configuration's order.
+    pub marker: usize,
+    /// The joint: the one the marker moves with, or a child of it.
+    pub joint: usize,
+    /// The marker from the joint, in the frame of the joint the marker moves with, metres.
+    pub offset: Vec3,
+}
+
+/// The [`Refinement::anchor_prior`] of an anatomical calibration (`mocap solve
+/// --anatomical-calibration`): ten frames' worth, a hundredth of a take's calibration
+/// sample, so a take's own markers still move what they see. Chosen before looking at the
+/// held-out take (CMU 135_02); measured in `bench/runs/2026-12-24-anatomy.md`.
+pub const ANATOMICAL_ANCHOR_FRAMES: f32 = 10.0;
 
 /// What a frame is fitted with: the take's skeleton and marker configuration.
 pub struct Body<'a> {
@@ -260,6 +287,7 @@ pub fn fit_take(
     markers: &[Vec3],
     valid: &[bool],
     placed: &[bool],
+    anchors: &[Anchor],
     settings: &Refinement,
 ) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
     if settings.iterations == 0 {
@@ -290,7 +318,7 @@ pub fn fit_take(
             }
             let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
             (offsets, configuration) =
-                calibrate_body(&body, &sample_local, &sample_root, &sample_markers, &sample_valid, settings);
+                calibrate_body(&body, &sample_local, &sample_root, &sample_markers, &sample_valid, anchors, settings);
         }
     }
     let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
@@ -407,6 +435,7 @@ pub fn calibrate_body(
     root: &[Vec3],
     markers: &[Vec3],
     valid: &[bool],
+    anchors: &[Anchor],
     settings: &Refinement,
 ) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
     use rayon::prelude::*;
@@ -475,6 +504,9 @@ pub fn calibrate_body(
             v[3 * b + row] += CALIBRATION_PRIOR_FRAMES * f64::from(value[row]);
         }
     }
+    if settings.anchor_prior > 0.0 {
+        add_anchors(&mut n, &mut v, body, &first_influence, anchors, f64::from(settings.anchor_prior));
+    }
     let Some(cholesky) = n.cholesky() else { return (body.offsets.to_vec(), body.configuration.to_vec()) };
     let solved = cholesky.solve(&v);
     let block = |b: usize| Vec3::new(solved[3 * b] as f32, solved[3 * b + 1] as f32, solved[3 * b + 2] as f32);
@@ -487,6 +519,46 @@ pub fn calibrate_body(
         .map(|(c, &first)| c.iter().enumerate().map(|(s, i)| Influence { offset: block(first + s), ..*i }).collect())
         .collect();
     (offsets, configuration)
+}
+
+/// Pulls each anchored marker's place from its joint towards the anchor's, `weight` frames'
+/// worth. A marker moving with the joint's parent (an ankle marker on the shank) is
+/// measured from the joint's offset; one moving with the joint itself, from the joint. An
+/// anchor whose marker the take's configuration moves with another joint is left out.
+fn add_anchors(
+    n: &mut DMatrix<f64>,
+    v: &mut DVector<f64>,
+    body: &Body,
+    first_influence: &[usize],
+    anchors: &[Anchor],
+    weight: f64,
+) {
+    for anchor in anchors {
+        let influences = &body.configuration[anchor.marker];
+        let Some((s, carrier)) =
+            influences.iter().enumerate().max_by(|a, b| a.1.weight.total_cmp(&b.1.weight)).map(|(s, c)| (s, c.joint))
+        else {
+            continue;
+        };
+        let marker_block = first_influence[anchor.marker] + s;
+        // (block, sign) pairs whose sum is the marker's place from the joint.
+        let terms: Vec<(usize, f64)> = if body.parents[anchor.joint] == Some(carrier) {
+            vec![(marker_block, 1.0), (anchor.joint, -1.0)]
+        } else if carrier == anchor.joint {
+            vec![(marker_block, 1.0)]
+        } else {
+            continue;
+        };
+        let target = anchor.offset.as_dvec3();
+        for &(a, sa) in &terms {
+            for r in 0..3 {
+                v[3 * a + r] += weight * sa * target[r];
+                for &(b, sb) in &terms {
+                    n[(3 * a + r, 3 * b + r)] += weight * sa * sb;
+                }
+            }
+        }
+    }
 }
 
 /// Adds one observation's normal equations to the calibration's dense system, unit
@@ -768,7 +840,8 @@ mod tests {
         // The wrong body puts the chain's last markers up to 8 cm off, beyond the default
         // cutoff (which assumes the poses were just fitted to the markers).
         let settings = Refinement { calibration_cutoff: 0.1, ..Refinement::default() };
-        let (fitted_offsets, fitted_configuration) = calibrate_body(&wrong, &local, &root, &markers, &valid, &settings);
+        let (fitted_offsets, fitted_configuration) =
+            calibrate_body(&wrong, &local, &root, &markers, &valid, &[], &settings);
         // From 40 mm (bones) and 27 mm (markers) off to a few millimetres: the pull towards
         // the starting estimate keeps some of its error where the take tells little.
         for (a, b) in fitted_offsets.iter().zip(&offsets) {
@@ -779,6 +852,42 @@ mod tests {
         };
         let (before, after) = (worst(&wrong_configuration), worst(&fitted_configuration));
         assert!(after < 8e-3 && after < before / 4.0, "markers {before} m off before, {after} m after");
+    }
+
+    #[test]
+    fn an_anchor_places_a_joint_its_markers_cannot() {
+        let (parents, offsets, configuration) = chain();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
+        // The last joint never bends: its markers see the sum of its offset and theirs.
+        let frames = 400;
+        let (mut local, _) = varied_take(&body, frames);
+        local.iter_mut().skip(2).step_by(3).for_each(|q| *q = Quat::IDENTITY);
+        let markers: Vec<Vec3> = (0..frames)
+            .flat_map(|f| {
+                let world = body.world(&local[3 * f..3 * f + 3], Vec3::Z);
+                configuration.iter().map(move |c| skin(c, &world)).collect::<Vec<_>>()
+            })
+            .collect();
+        let (root, valid) = (vec![Vec3::Z; frames], vec![true; markers.len()]);
+        let (wrong_offsets, wrong_configuration) = wrong_body(&offsets, &configuration);
+        // Marker 6 moves with joint 2, 5 cm out from it.
+        let anchors = [Anchor { marker: 6, joint: 2, offset: configuration[6][0].offset }];
+        // As the take fit's rounds do: each calibration pulled towards the last one's body.
+        let calibrated = |anchor_prior: f32| {
+            let settings = Refinement { calibration_cutoff: 0.1, anchor_prior, ..Refinement::default() };
+            let (mut o, mut c) = (wrong_offsets.clone(), wrong_configuration.clone());
+            for _ in 0..settings.calibration_rounds {
+                let body = Body { parents: &parents, offsets: &o, configuration: &c, pose_prior: None };
+                (o, c) = calibrate_body(&body, &local, &root, &markers, &valid, &anchors, &settings);
+            }
+            o[2]
+        };
+        let (free, anchored) = (calibrated(0.0), calibrated(ANATOMICAL_ANCHOR_FRAMES));
+        assert!(free.distance(offsets[2]) > 0.01, "without the anchor the joint stays off: {free:?}");
+        // Ten frames' worth against the pull of four blocks towards the last round's body:
+        // more than half the way in a take fit's twelve rounds.
+        let (before, after) = (free.distance(offsets[2]), anchored.distance(offsets[2]));
+        assert!(after < 0.5 * before, "the anchor moves it there: {before} m off free, {after} m anchored");
     }
 
     #[test]
@@ -805,6 +914,7 @@ mod tests {
                 &markers,
                 &valid,
                 &[true; 9],
+                &[],
                 settings,
             );
             let fitted = Body { parents: &parents, offsets: &o, configuration: &c, pose_prior: None };

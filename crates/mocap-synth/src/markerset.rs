@@ -99,6 +99,7 @@ use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 const CMU41: &str = include_str!("../assets/markersets/cmu41.json");
+const CMU41_SKELETON: &str = include_str!("../assets/markersets/cmu41_skeleton.json");
 
 /// The suits shipped beside `cmu41` (`assets/markersets/suits.md` says where each comes
 /// from), in the order [`MarkerSet::shipped`] lists them.
@@ -241,6 +242,17 @@ pub struct Influence {
     /// Skinning weight; a marker's weights sum to 1.
     pub weight: f32,
     /// Marker position relative to the joint in its rest frame, metres.
+    pub offset: Vec3,
+}
+
+/// Where a marker sits from a joint ([`MarkerSet::cmu41_anchors`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MarkerAnchor {
+    /// The marker's name.
+    pub marker: String,
+    /// The joint (rig index): the one the marker moves with, or one of its children.
+    pub joint: usize,
+    /// The marker from the joint, in the frame of the joint the marker moves with, metres.
     pub offset: Vec3,
 }
 
@@ -393,6 +405,28 @@ impl MarkerSet {
     /// The calibrated 41-marker CMU/HDM05 set on `body24` (`assets/markersets/cmu41.json`).
     pub fn cmu41() -> MarkerSet {
         MarkerSet::from_json(CMU41, &Rig::body24()).expect("the shipped cmu41 set is valid (tested)")
+    }
+
+    /// Where each `cmu41` marker sits from the joints near it, as on the skeleton the set
+    /// was measured on (HDM05's Vicon solve on `body24`, `assets/markersets/cmu41_skeleton.json`):
+    /// from the joint it moves with, and from each of that joint's children, in the moving
+    /// joint's frame. What a real suit keeps whatever the body: a knee marker on the
+    /// epicondyle, level with the knee, about 6 cm out.
+    pub fn cmu41_anchors() -> Vec<MarkerAnchor> {
+        let rig = Rig::body24();
+        let measured_on: std::collections::HashMap<String, [f32; 3]> =
+            serde_json::from_str(CMU41_SKELETON).expect("the shipped cmu41 skeleton is valid (tested)");
+        let joints = rig.joints();
+        let mut anchors = Vec::new();
+        for marker in MarkerSet::cmu41().markers {
+            let Some(home) = marker.influences.first() else { continue };
+            anchors.push(MarkerAnchor { marker: marker.name.clone(), joint: home.joint, offset: home.offset });
+            for (child, joint) in joints.iter().enumerate().filter(|(_, j)| j.parent == Some(home.joint)) {
+                let bone = Vec3::from(measured_on[&joint.name]);
+                anchors.push(MarkerAnchor { marker: marker.name.clone(), joint: child, offset: home.offset - bone });
+            }
+        }
+        anchors
     }
 
     /// Every shipped suit on `body24`: `cmu41` first, then the studio suits of
@@ -932,6 +966,28 @@ pub fn calibrate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cmu41_anchors_put_joint_markers_beside_their_joints() {
+        let rig = Rig::body24();
+        let anchors = MarkerSet::cmu41_anchors();
+        let find = |marker: &str, joint: &str| {
+            anchors.iter().find(|a| a.marker == marker && a.joint == rig.index(joint).unwrap()).unwrap().offset
+        };
+        // Knee and ankle markers level with their joints (the leg runs along z), a few
+        // centimetres out; every marker anchored to the joint it moves with.
+        for (marker, joint) in
+            [("LKNE", "left_knee"), ("RKNE", "right_knee"), ("LANK", "left_ankle"), ("RANK", "right_ankle")]
+        {
+            let offset = find(marker, joint);
+            assert!(offset.z.abs() < 0.015, "{marker} {offset:?}");
+            assert!((0.03..0.09).contains(&offset.truncate().length()), "{marker} {offset:?}");
+        }
+        let set = MarkerSet::cmu41();
+        assert!(
+            set.markers.iter().all(|m| anchors.iter().any(|a| a.marker == m.name && a.joint == m.influences[0].joint))
+        );
+    }
 
     #[test]
     fn rigid_fit_recovers_a_known_motion() {

@@ -66,6 +66,13 @@ pub struct SolveArgs {
     /// Turn off the temporal smoothing of the Holden baseline.
     #[arg(long)]
     pub no_smoothing: bool,
+    /// Calibrate the body with each marker held near where a real suit puts it from its
+    /// joints (measured on a Vicon solve), rather than where the network says: joints and
+    /// bone lengths closer to a Vicon solve on real captures (CMU 135_02: 54 -> 40 mm), worse
+    /// on the synthetic data the shipped model was trained on, whose suits are not so
+    /// placed. MoCap-Solver, on takes in its own suit (cmu41).
+    #[arg(long)]
+    pub anatomical_calibration: bool,
     #[command(flatten)]
     pub input_conventions: crate::InputConventions,
 }
@@ -109,12 +116,19 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     solve_take(&model, input, output, args, PerTake::Written, quiet, &say).map(drop)
 }
 
-/// The model `--model` or `--solver` names.
+/// The model `--model` or `--solver` names, calibrating as `--anatomical-calibration` says.
 pub fn load_model(args: &SolveArgs) -> anyhow::Result<Model> {
-    Ok(match &args.model {
+    let mut model = match &args.model {
         Some(dir) => Model::load(dir)?,
         None => Model::embedded(args.solver)?,
-    })
+    };
+    if args.anatomical_calibration {
+        let Model::MocapSolver(solver) = &mut model else {
+            bail!("--anatomical-calibration calibrates MoCap-Solver's body; the Holden baseline has none");
+        };
+        solver.card.refinement.anchor_prior = mocap_solver::refine::ANATOMICAL_ANCHOR_FRAMES;
+    }
+    Ok(model)
 }
 
 /// Whether a solve writes the per-take extras `args` names (--markers-out, --report,

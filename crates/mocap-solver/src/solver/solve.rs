@@ -10,7 +10,7 @@ use crate::inference::ModelError;
 use crate::interface::{Animation, Solution, Solver, SuitMarkers};
 use crate::model::values;
 use crate::normalise::{RegistrationInputs, WindowSpan, normaliser};
-use crate::refine::{Body, fit_take};
+use crate::refine::{Anchor, Body, fit_take};
 use crate::registration::{ReliabilityModel, RigidTransform};
 use burn::prelude::*;
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
@@ -340,6 +340,13 @@ impl MocapSolverModel {
                 (configuration, vec![true; m], &markers[..frames * m], &valid[..frames * m])
             }
         };
+        // Anchors on the model's own suit only: another suit's markers stand for the model's
+        // at about their places, not at them (Walk1's Motion Analysis markers anchored so
+        // lost every frame).
+        let anchors = match &fit_on {
+            FitOn::Inputs(..) if refinement.anchor_prior > 0.0 => anchors(&card.marker_names, &card.joint_names),
+            _ => Vec::new(),
+        };
         let (offsets, configuration) = fit_take(
             &card.joint_parents,
             card.pose_prior.as_ref(),
@@ -350,10 +357,26 @@ impl MocapSolverModel {
             markers,
             valid,
             &placed,
+            &anchors,
             refinement,
         );
         Ok(SolvedPoses { joints: j, local_rotations, root, offsets, configuration, window_positions })
     }
+}
+
+/// The anchors of the model's markers ([`Anchor`]): `cmu41`'s, as measured on a Vicon solve.
+fn anchors(model_markers: &[String], joints: &[String]) -> Vec<Anchor> {
+    let rig = mocap_synth::rig::Rig::body24();
+    mocap_synth::markerset::MarkerSet::cmu41_anchors()
+        .into_iter()
+        .filter_map(|a| {
+            Some(Anchor {
+                marker: model_markers.iter().position(|m| *m == a.marker)?,
+                joint: joints.iter().position(|j| *j == rig.joints()[a.joint].name)?,
+                offset: a.offset,
+            })
+        })
+        .collect()
 }
 
 /// What the per-take fit works on: the model's inputs, or a suit's own markers (the inputs
