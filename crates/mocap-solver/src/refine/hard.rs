@@ -3,10 +3,15 @@ Hard motion: frames the per-frame fit left far from their markers are solved aga
 
 Floor work, rolls, cartwheels and falls give the networks poses they never saw, and a
 Gauss-Newton fit started from a wrong pose (a body turned the wrong way, a leg on the wrong
-side) settles in the wrong minimum. After the take's fit, every frame's mean residual (the
-skinned markers against the captured ones, over the markers seen, each capped at the fit's
-cutoff so that a ghost or a mislabelled marker alone does not make a frame bad) is measured;
-a frame above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median is bad. Each run of bad frames is
+side, an arm swung the other way) settles in the wrong minimum: the fit ignores markers
+beyond its cutoff, so a limb it lost stays lost. After the take's fit, every frame's mean
+residual (the skinned markers against the captured ones, over the markers seen) is
+measured, plain and with each residual capped at the fit's cutoff (so that a ghost or a
+mislabelled marker alone does not make a frame bad). A frame is bad when its capped mean is
+above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median, or its plain mean is and two
+of the markers beyond the cutoff move with one limb (a joint, or a joint and its parent).
+(Bad by the capped mean alone, as first built, a frame whose arm alone was lost was never
+solved again: CMU 135_02 kept 3.1% of its frames over 30 mm.) Each run of bad frames is
 solved again from several starts, each followed by the same fit (more iterations), and a
 frame keeps whichever explains its markers best (the mean residual, each capped at the fit's
 cutoff so one ghost or mislabelled marker cannot decide):
@@ -35,7 +40,11 @@ pub(crate) const BAD_FLOOR: f32 = 0.03;
 pub(crate) const BAD_RATIO: f32 = 3.0;
 
 /// Gauss-Newton iterations of the fit after each new start.
-const HARD_ITERATIONS: usize = 6;
+const HARD_ITERATIONS: usize = 4;
+
+/// Gauss-Newton iterations of the one fit a frame bad by its plain mean alone gets (carried
+/// in from the frame before).
+const WEAK_ITERATIONS: usize = 3;
 
 /// Rounds over the bad runs: a second round starts from the first round's poses, which its
 /// neighbours in the run now carry further.
@@ -45,9 +54,9 @@ const ROUNDS: usize = 2;
 /// below it (the spine).
 const TRUNK_DEPTH: usize = 3;
 
-/// A frame's fit against its markers: the mean residual over the markers seen, and the same
-/// with every residual capped at `cap` (what candidates are compared by). `None` with fewer
-/// than three markers.
+/// A frame's fit against its markers: the mean residual over the markers seen, the same
+/// with every residual capped at `cap` (what candidates are compared by), and the markers
+/// beyond `cap`. `None` with fewer than three markers.
 fn frame_residual(
     body: &Body,
     local: &[Quat],
@@ -55,18 +64,58 @@ fn frame_residual(
     observed: &[Vec3],
     valid: &[bool],
     cap: f32,
-) -> Option<(f32, f32)> {
+) -> Option<FrameFit> {
     let world = body.world(local, root);
     let (mut sum, mut capped, mut n) = (0.0f64, 0.0f64, 0usize);
+    let mut far = Vec::new();
     for (i, influences) in body.configuration.iter().enumerate() {
         if valid[i] {
             let r = skin(influences, &world).distance(observed[i]);
             sum += f64::from(r);
             capped += f64::from(r.min(cap));
             n += 1;
+            if r > cap {
+                far.push(i);
+            }
         }
     }
-    (n >= 3).then(|| ((sum / n as f64) as f32, (capped / n as f64) as f32))
+    (n >= 3).then(|| FrameFit { mean: (sum / n as f64) as f32, capped: (capped / n as f64) as f32, far })
+}
+
+/// See [`frame_residual`].
+#[derive(Clone, Debug)]
+struct FrameFit {
+    mean: f32,
+    capped: f32,
+    far: Vec<usize>,
+}
+
+/// Joints apart along a chain that two far markers may move with and still show one lost
+/// limb: an elbow marker (upper arm) and a wrist marker (hand) are two.
+const LIMB_STEPS: usize = 2;
+
+/// Frames before and after a lone far marker must be far too to show a lost limb: a marker
+/// shifted at random a frame in five (the synthetic corruption at its worst) is so one frame
+/// in three thousand.
+const LASTING: usize = 2;
+
+/// Whether frame `f`'s far markers show a limb the fit lost: one far in the [`LASTING`]
+/// frames before and after too (Walk1's wrist, the only marker of its hand), or two moving with joints at
+/// most [`LIMB_STEPS`] apart along a chain (`home`: each marker's main joint), both far in a
+/// neighbouring frame too. A ghost, a mislabel or a shifted marker mostly lasts a frame.
+fn limb_lost(body: &Body, home: &[usize], fits: &[Option<FrameFit>], f: usize) -> bool {
+    let far = |g: usize| fits.get(g).and_then(|s| s.as_ref()).map_or(&[][..], |s| &s.far[..]);
+    let far_at = |g: usize, i: usize| far(g).contains(&i);
+    let lasting = |i: usize| far_at(f.wrapping_sub(1), i) || far_at(f + 1, i);
+    let around = (1..=LASTING).flat_map(|d| [f.wrapping_sub(d), f + d]);
+    if far(f).iter().any(|&i| around.clone().all(|g| far_at(g, i))) {
+        return true;
+    }
+    let up =
+        |a: usize, b: usize| std::iter::successors(Some(a), |&k| body.parents[k]).take(LIMB_STEPS + 1).any(|k| k == b);
+    let linked = |a: usize, b: usize| up(a, b) || up(b, a);
+    let here: Vec<usize> = far(f).iter().copied().filter(|&i| lasting(i)).collect();
+    here.iter().enumerate().any(|(k, &a)| here[k + 1..].iter().any(|&b| linked(home[a], home[b])))
 }
 
 /// Markers carried mostly by a trunk joint (see [`TRUNK_DEPTH`]).
@@ -140,18 +189,35 @@ pub(crate) fn resolve_hard_frames(
     }
     let cap = settings.cutoff.max(1e-3);
     let cells = |f: usize| f * m..(f + 1) * m;
+    let home: Vec<usize> = body
+        .configuration
+        .iter()
+        .map(|c| c.iter().max_by(|a, b| a.weight.total_cmp(&b.weight)).map_or(0, |i| i.joint))
+        .collect();
     let score = |local: &[Quat], root: &[Vec3], f: usize| {
         frame_residual(body, &local[f * j..(f + 1) * j], root[f], &markers[cells(f)], &valid[cells(f)], cap)
     };
-    let scores: Vec<Option<(f32, f32)>> = (0..frames).into_par_iter().map(|f| score(local, root, f)).collect();
-    let mut means: Vec<f32> = scores.iter().flatten().map(|s| s.1).collect();
+    let scores: Vec<Option<FrameFit>> = (0..frames).into_par_iter().map(|f| score(local, root, f)).collect();
+    let mut means: Vec<f32> = scores.iter().flatten().map(|s| s.capped).collect();
     if means.is_empty() {
         return;
     }
     let k = means.len() / 2;
     let median = *means.select_nth_unstable_by(k, f32::total_cmp).1;
     let threshold = BAD_FLOOR.max(BAD_RATIO * median);
-    let mut bad: Vec<bool> = scores.iter().map(|s| s.is_some_and(|s| s.1 > threshold)).collect();
+    // A limb the fit lost leaves its markers beyond the cutoff, where the capped mean hardly
+    // sees them (135_02's right arm in the fast strikes): bad by the plain mean then. A frame
+    // bad by the plain mean alone, with no sign of a lost limb (mostly ghosts or shifted
+    // markers), is only tried once, from the frame before, with fewer iterations: a corrupted
+    // take has many (a third of the bundled sample's frames).
+    let weak = |fits: &[Option<FrameFit>], f: usize| fits[f].as_ref().is_some_and(|s| s.mean > threshold);
+    let strong = |fits: &[Option<FrameFit>], f: usize| {
+        fits[f]
+            .as_ref()
+            .is_some_and(|s| s.capped > threshold || (s.mean > threshold && limb_lost(body, &home, fits, f)))
+    };
+    let mut bad: Vec<bool> = (0..frames).map(|f| weak(&scores, f)).collect();
+    let mut only_weak: Vec<bool> = (0..frames).map(|f| bad[f] && !strong(&scores, f)).collect();
     if !bad.contains(&true) {
         return;
     }
@@ -160,9 +226,12 @@ pub(crate) fn resolve_hard_frames(
     let hard = Refinement { iterations: HARD_ITERATIONS, ..*settings };
     let trunk = trunk_markers(body);
     // A start fitted to frame `f`'s markers, with its capped residual.
-    let fitted = |f: usize, (mut l, mut r): (Vec<Quat>, Vec3)| {
-        refine_frame(body, &fit, &mut l, &mut r, &markers[cells(f)], &valid[cells(f)], &hard);
-        let s = frame_residual(body, &l, r, &markers[cells(f)], &valid[cells(f)], cap).map_or(f32::INFINITY, |s| s.1);
+    let light = Refinement { iterations: WEAK_ITERATIONS, ..*settings };
+    let fitted = |f: usize, (mut l, mut r): (Vec<Quat>, Vec3), weak: bool| {
+        let settings = if weak { &light } else { &hard };
+        refine_frame(body, &fit, &mut l, &mut r, &markers[cells(f)], &valid[cells(f)], settings);
+        let s =
+            frame_residual(body, &l, r, &markers[cells(f)], &valid[cells(f)], cap).map_or(f32::INFINITY, |s| s.capped);
         (l, r, s)
     };
     for _ in 0..ROUNDS {
@@ -184,7 +253,7 @@ pub(crate) fn resolve_hard_frames(
                 let mut best: Vec<(Vec<Quat>, Vec3, f32)> = (a..=b)
                     .map(|f| {
                         let (l, r) = pose(f);
-                        let s = score(local_now, root_now, f).map_or(f32::INFINITY, |s| s.1);
+                        let s = score(local_now, root_now, f).map_or(f32::INFINITY, |s| s.capped);
                         (l, r, s)
                     })
                     .collect();
@@ -195,9 +264,12 @@ pub(crate) fn resolve_hard_frames(
                 };
                 // The frame's own fit, turned onto its trunk markers.
                 for (f, slot) in (a..=b).zip(best.iter_mut()) {
+                    if only_weak[f] {
+                        continue;
+                    }
                     let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
                     if let Some(start) = reoriented(body, &trunk, &slot.0, slot.1, o, v) {
-                        keep(slot, fitted(f, start));
+                        keep(slot, fitted(f, start, false));
                     }
                 }
                 // Carried in from the good frame before, then from the good frame after.
@@ -205,16 +277,22 @@ pub(crate) fn resolve_hard_frames(
                     (a.checked_sub(1), (a..=b).collect()),
                     ((b + 1 < frames).then_some(b + 1), (a..=b).rev().collect()),
                 ];
-                for (neighbour, order) in passes {
+                for (pass, (neighbour, order)) in passes.into_iter().enumerate() {
                     let Some(neighbour) = neighbour else { continue };
                     let mut carried = pose(neighbour);
                     for f in order {
                         let slot = &mut best[f - a];
-                        let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
-                        if let Some(start) = reoriented(body, &trunk, &carried.0, carried.1, o, v) {
-                            keep(slot, fitted(f, start));
+                        if only_weak[f] && pass > 0 {
+                            carried = (slot.0.clone(), slot.1);
+                            continue;
                         }
-                        keep(slot, fitted(f, carried));
+                        let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
+                        if !only_weak[f]
+                            && let Some(start) = reoriented(body, &trunk, &carried.0, carried.1, o, v)
+                        {
+                            keep(slot, fitted(f, start, false));
+                        }
+                        keep(slot, fitted(f, carried, only_weak[f]));
                         carried = (slot.0.clone(), slot.1);
                     }
                 }
@@ -227,11 +305,13 @@ pub(crate) fn resolve_hard_frames(
                 root[f] = r;
             }
         }
+        let (local_now, root_now): (&[Quat], &[Vec3]) = (local, root);
+        let scores: Vec<Option<FrameFit>> =
+            (0..frames).into_par_iter().map(|f| score(local_now, root_now, f)).collect();
         for (f, bad) in bad.iter_mut().enumerate() {
-            if *bad {
-                *bad = score(local, root, f).is_some_and(|s| s.1 > threshold);
-            }
+            *bad = *bad && !only_weak[f] && strong(&scores, f);
         }
+        only_weak.fill(false);
     }
 }
 
@@ -303,7 +383,7 @@ mod tests {
             let cells = f * m..(f + 1) * m;
             frame_residual(&body, &local[f * j..(f + 1) * j], root[f], &markers[cells.clone()], &valid[cells], 1.0)
                 .unwrap()
-                .0
+                .mean
         };
         let worst = |local: &[Quat], root: &[Vec3]| (0..frames).map(|f| mean(local, root, f)).fold(0.0f32, f32::max);
         let before = worst(&local, &root);
@@ -317,6 +397,38 @@ mod tests {
         let kept: Vec<(Vec<Quat>, Vec3)> =
             (0..frames).filter(|f| !lost.contains(f)).map(|f| (local[f * j..(f + 1) * j].to_vec(), root[f])).collect();
         assert_eq!(good, kept);
+    }
+
+    #[test]
+    fn an_arm_the_fit_lost_is_found_again() {
+        let frames = 60;
+        let (parents, offsets, configuration, truth, truth_root, markers) = roll(frames);
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
+        let (j, m) = (parents.len(), configuration.len());
+        let valid = vec![true; markers.len()];
+        // The start: the truth, but for a run of frames whose right arm is swung far from its
+        // markers, beyond the fit's cutoff, so the fit alone leaves it there.
+        let shoulder = Rig::body24().index("right_shoulder").unwrap();
+        let lost = 20..32;
+        let mut local = truth.clone();
+        for f in lost.clone() {
+            local[f * j + shoulder] = (local[f * j + shoulder] * Quat::from_rotation_y(2.0)).normalize();
+        }
+        let mut root = truth_root.clone();
+        refine_take(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
+        let fit = |local: &[Quat], root: &[Vec3], f: usize| {
+            let cells = f * m..(f + 1) * m;
+            frame_residual(&body, &local[f * j..(f + 1) * j], root[f], &markers[cells.clone()], &valid[cells], 0.1)
+                .unwrap()
+        };
+        let before = fit(&local, &root, 25);
+        // Bad by the mean, not by the capped mean: only the arm's markers are off.
+        assert!(before.mean > 0.03 && before.capped < 0.03, "{before:?}");
+        resolve_hard_frames(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
+        for f in lost {
+            let after = fit(&local, &root, f);
+            assert!(after.mean < 0.005, "frame {f}: {after:?} after the re-solve, {before:?} before");
+        }
     }
 
     #[test]
