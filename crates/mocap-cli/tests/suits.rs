@@ -86,7 +86,7 @@ fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
     };
     // Measured: 16.2 mm with the network's skeleton, 11.2 anchored. (The anchors were
     // measured on this take's Vicon solve, so this checks that they hold, not how well they
-    // carry to other takes: CMU 135_02, held out, went from 54.4 to 40.1 mm.)
+    // carry to other takes: CMU 135_02, held out, went from 53.4 to 39.5 mm.)
     let (free, anchored) = (error(0.0), error(mocap_solver::refine::ANATOMICAL_ANCHOR_FRAMES));
     assert!(anchored < free - 3.0, "JPE against Vicon: {free:.1} mm free, {anchored:.1} mm anchored");
 }
