@@ -197,7 +197,7 @@ pub(crate) fn resolve_hard_frames(
     let score = |local: &[Quat], root: &[Vec3], f: usize| {
         frame_residual(body, &local[f * j..(f + 1) * j], root[f], &markers[cells(f)], &valid[cells(f)], cap)
     };
-    let scores: Vec<Option<FrameFit>> = (0..frames).into_par_iter().map(|f| score(local, root, f)).collect();
+    let mut scores: Vec<Option<FrameFit>> = (0..frames).into_par_iter().map(|f| score(local, root, f)).collect();
     let mut means: Vec<f32> = scores.iter().flatten().map(|s| s.capped).collect();
     if means.is_empty() {
         return;
@@ -305,9 +305,13 @@ pub(crate) fn resolve_hard_frames(
                 root[f] = r;
             }
         }
+        // Only the runs' frames moved: they are scored again, their neighbours keep theirs.
         let (local_now, root_now): (&[Quat], &[Vec3]) = (local, root);
-        let scores: Vec<Option<FrameFit>> =
-            (0..frames).into_par_iter().map(|f| score(local_now, root_now, f)).collect();
+        let moved: Vec<usize> = (0..frames).filter(|&f| bad[f]).collect();
+        let rescored: Vec<Option<FrameFit>> = moved.par_iter().map(|&f| score(local_now, root_now, f)).collect();
+        for (f, s) in moved.into_iter().zip(rescored) {
+            scores[f] = s;
+        }
         for (f, bad) in bad.iter_mut().enumerate() {
             *bad = *bad && !only_weak[f] && strong(&scores, f);
         }
