@@ -8,13 +8,15 @@ beyond its cutoff, so a limb it lost stays lost. After the take's fit, every fra
 residual (the skinned markers against the captured ones, over the markers seen) is
 measured, plain and with each residual capped at the fit's cutoff (so that a ghost or a
 mislabelled marker alone does not make a frame bad). A frame is bad when its capped mean is
-above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median, or its plain mean is and two
-of the markers beyond the cutoff move with one limb (a joint, or a joint and its parent).
-(Bad by the capped mean alone, as first built, a frame whose arm alone was lost was never
-solved again: CMU 135_02 kept 3.1% of its frames over 30 mm.) Each run of bad frames is
-solved again from several starts, each followed by the same fit (more iterations), and a
-frame keeps whichever explains its markers best (the mean residual, each capped at the fit's
-cutoff so one ghost or mislabelled marker cannot decide):
+above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median, or its plain mean is and the
+markers beyond the cutoff show a lost limb ([`limb_lost`]: two on one limb lasting, or one
+lasting [`LASTING`] frames each side). (Bad by the capped mean alone, as first built, a frame
+whose arm alone was lost was never solved again: CMU 135_02 kept 3.1% of its frames over
+30 mm.) Each run of bad frames is solved again from several starts, each followed by the same
+fit (more iterations), and a frame keeps whichever explains its markers best (the mean
+residual, each capped at the fit's cutoff so one ghost or mislabelled marker cannot decide).
+A frame bad by its plain mean alone, with no sign of a lost limb, gets only the first start,
+with [`WEAK_ITERATIONS`]:
 
 - the pose of the frame before, carried frame by frame into the run from its good start
   (forward), then the same from its good end (backward): a neighbour a model frame away is
