@@ -155,9 +155,15 @@ pub struct Anchor {
 
 /// The [`Refinement::anchor_prior`] of an anatomical calibration (`mocap solve
 /// --anatomical-calibration`): ten frames' worth, a hundredth of a take's calibration
-/// sample, so a take's own markers still move what they see. Chosen before looking at the
-/// held-out take (CMU 135_02); measured in `bench/runs/2026-12-24-anatomy.md`.
+/// sample, so a take's own markers still move what they see; neither the validation split's
+/// best weight (0) nor HDM05's (300). CMU 135_02 had been seen at 3, 30 and 300 when it was
+/// fixed; measured in `bench/runs/2026-12-24-anatomy.md`.
 pub const ANATOMICAL_ANCHOR_FRAMES: f32 = 10.0;
+
+/// A marker's main influence (the heaviest) and its index: the joint it moves with.
+pub(crate) fn main_influence(influences: &[Influence]) -> Option<(usize, &Influence)> {
+    influences.iter().enumerate().max_by(|a, b| a.1.weight.total_cmp(&b.1.weight))
+}
 
 /// What a frame is fitted with: the take's skeleton and marker configuration.
 pub struct Body<'a> {
@@ -373,7 +379,7 @@ pub fn place_markers(
         .par_iter()
         .enumerate()
         .map(|(i, influences)| {
-            let Some(joint) = influences.iter().max_by(|a, b| a.weight.total_cmp(&b.weight)).map(|c| c.joint) else {
+            let Some(joint) = main_influence(influences).map(|(_, c)| c.joint) else {
                 return influences.clone();
             };
             let seen: Vec<usize> = (0..root.len()).filter(|&f| valid[f * m + i]).collect();
@@ -535,11 +541,7 @@ fn add_anchors(
 ) {
     for anchor in anchors {
         let influences = &body.configuration[anchor.marker];
-        let Some((s, carrier)) =
-            influences.iter().enumerate().max_by(|a, b| a.1.weight.total_cmp(&b.1.weight)).map(|(s, c)| (s, c.joint))
-        else {
-            continue;
-        };
+        let Some((s, carrier)) = main_influence(influences).map(|(s, c)| (s, c.joint)) else { continue };
         let marker_block = first_influence[anchor.marker] + s;
         // (block, sign) pairs whose sum is the marker's place from the joint.
         let terms: Vec<(usize, f64)> = if body.parents[anchor.joint] == Some(carrier) {

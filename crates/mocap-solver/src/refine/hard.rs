@@ -30,7 +30,7 @@ the result does not depend on the threads), and a take with no bad frame pays on
 pass and nothing else: its poses are untouched, bit for bit.
 */
 
-use super::{Body, FramePlan, Refinement, fit_parts, refine_frame};
+use super::{Body, FramePlan, Refinement, fit_parts, main_influence, refine_frame};
 use glam::{DVec3, Quat, Vec3};
 use mocap_synth::markerset::skin;
 
@@ -85,7 +85,7 @@ fn frame_residual(
 }
 
 /// See [`frame_residual`].
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 struct FrameFit {
     mean: f32,
     capped: f32,
@@ -102,9 +102,9 @@ const LIMB_STEPS: usize = 2;
 const LASTING: usize = 2;
 
 /// Whether frame `f`'s far markers show a limb the fit lost: one far in the [`LASTING`]
-/// frames before and after too (Walk1's wrist, the only marker of its hand), or two moving with joints at
-/// most [`LIMB_STEPS`] apart along a chain (`home`: each marker's main joint), both far in a
-/// neighbouring frame too. A ghost, a mislabel or a shifted marker mostly lasts a frame.
+/// frames before and after too (Walk1's wrist, the only marker of its hand), or two moving
+/// with joints at most [`LIMB_STEPS`] apart along a chain (`home`: each marker's main
+/// joint), both far in a neighbouring frame too. A ghost, a mislabel or a shifted marker mostly lasts a frame.
 fn limb_lost(body: &Body, home: &[usize], fits: &[Option<FrameFit>], f: usize) -> bool {
     let far = |g: usize| fits.get(g).and_then(|s| s.as_ref()).map_or(&[][..], |s| &s.far[..]);
     let far_at = |g: usize, i: usize| far(g).contains(&i);
@@ -140,9 +140,7 @@ fn trunk_markers(body: &Body) -> Vec<usize> {
     body.configuration
         .iter()
         .enumerate()
-        .filter(|(_, c)| {
-            c.iter().max_by(|a, b| a.weight.total_cmp(&b.weight)).is_some_and(|d| trunk.contains(&d.joint))
-        })
+        .filter(|(_, c)| main_influence(c).is_some_and(|(_, d)| trunk.contains(&d.joint)))
         .map(|(i, _)| i)
         .collect()
 }
@@ -191,11 +189,7 @@ pub(crate) fn resolve_hard_frames(
     }
     let cap = settings.cutoff.max(1e-3);
     let cells = |f: usize| f * m..(f + 1) * m;
-    let home: Vec<usize> = body
-        .configuration
-        .iter()
-        .map(|c| c.iter().max_by(|a, b| a.weight.total_cmp(&b.weight)).map_or(0, |i| i.joint))
-        .collect();
+    let home: Vec<usize> = body.configuration.iter().map(|c| main_influence(c).map_or(0, |(_, i)| i.joint)).collect();
     let score = |local: &[Quat], root: &[Vec3], f: usize| {
         frame_residual(body, &local[f * j..(f + 1) * j], root[f], &markers[cells(f)], &valid[cells(f)], cap)
     };
@@ -212,13 +206,13 @@ pub(crate) fn resolve_hard_frames(
     // bad by the plain mean alone, with no sign of a lost limb (mostly ghosts or shifted
     // markers), is only tried once, from the frame before, with fewer iterations: a corrupted
     // take has many (a third of the bundled sample's frames).
-    let weak = |fits: &[Option<FrameFit>], f: usize| fits[f].as_ref().is_some_and(|s| s.mean > threshold);
+    let over_by_mean = |fits: &[Option<FrameFit>], f: usize| fits[f].as_ref().is_some_and(|s| s.mean > threshold);
     let strong = |fits: &[Option<FrameFit>], f: usize| {
         fits[f]
             .as_ref()
             .is_some_and(|s| s.capped > threshold || (s.mean > threshold && limb_lost(body, &home, fits, f)))
     };
-    let mut bad: Vec<bool> = (0..frames).map(|f| weak(&scores, f)).collect();
+    let mut bad: Vec<bool> = (0..frames).map(|f| over_by_mean(&scores, f)).collect();
     let mut only_weak: Vec<bool> = (0..frames).map(|f| bad[f] && !strong(&scores, f)).collect();
     if !bad.contains(&true) {
         return;
