@@ -1,8 +1,8 @@
 //! Rewrites the shipped marker set, `assets/markersets/cmu41.json`, by calibrating the
-//! template on the HDM05 take with both markers and a solved skeleton, its fit report
-//! `assets/markersets/cmu41_fit.md`, and the skeleton it was measured on (HDM05's on
-//! `body24`, whose joints the markers' anatomical anchors are measured from),
-//! `assets/markersets/cmu41_skeleton.json`. Needs `../shared/testdata` (or
+//! template on the HDM05 take with both markers and a solved skeleton, with the skeleton it
+//! was measured on (HDM05's on `body24`, its `measured_on`: what synthetic suits scale from
+//! and the markers' anatomical anchors are measured from), and its fit report
+//! `assets/markersets/cmu41_fit.md`. Needs `../shared/testdata` (or
 //! `$MOCAP_SHARED`). Run from the repository root:
 //!
 //! ```text
@@ -27,17 +27,12 @@ fn main() {
         .into();
     let calibrate_with =
         |options: &CalibrationOptions| calibrate(&template, &rig, &skeleton, &motion, &take, options).unwrap();
-    let (set, fit) = calibrate_with(&hdm05_options());
+    let (mut set, fit) = calibrate_with(&hdm05_options());
     print_report("calibrated", &fit);
+    // The skeleton the offsets were measured on: where each marker sits from its joints.
+    set.measured_on = Some(skeleton.joints.iter().map(|j| j.offset).collect());
     let assets = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/markersets");
     std::fs::write(assets.join("cmu41.json"), set.to_json(&rig)).unwrap();
-    // The skeleton the offsets were measured on: where each marker sits from its joints.
-    let bones: Vec<String> = skeleton
-        .joints
-        .iter()
-        .map(|j| format!("    \"{}\": [{:.4}, {:.4}, {:.4}]", j.name, j.offset.x, j.offset.y, j.offset.z))
-        .collect();
-    std::fs::write(assets.join("cmu41_skeleton.json"), format!("{{\n{}\n}}\n", bones.join(",\n"))).unwrap();
 
     let (first, _) = calibrate_with(&CalibrationOptions { frames: Some(0..101), ..hdm05_options() });
     let held =

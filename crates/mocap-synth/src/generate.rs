@@ -36,10 +36,11 @@ uniform, not population frequencies: the solver should cover the adult range eve
 
 # Suits
 A suit is one marker configuration of a subject, [`SynthConfig::suits_per_subject`] of them
-(3, as in the paper). The marker set describes markers on the rig's template body; for a
-take's body each offset is scaled like the bone it sits on: along the bone leaving its
-joint (when the joint has exactly one child) by that bone's length ratio to the rig's,
-across it by the overall size ratio (of the two rest poses' heights, see [`stature`]).
+(3, as in the paper). The marker set describes markers on the body its offsets were
+measured on ([`MarkerSet::measured_on`]: HDM05's for `cmu41`, the rig's template for the
+others); for a take's body each offset is scaled like the bone it sits on: along the bone
+leaving its joint (when the joint has exactly one child) by that bone's length ratio to the
+measured body's, across it by the overall size ratio (of the two rest poses' spans).
 Then the suit moves every marker, in the rest pose, by a random vector along the skin (perpendicular to the
 marker's outward direction: its offset's component across the bone) of length uniform in
 [`SuitVariation::offset`] (1 to 3 cm), and out along that direction by the suit's marker
@@ -594,7 +595,9 @@ pub struct Synthesizer {
     neighbours: Vec<Vec<usize>>,
     /// The child of each rig joint that has exactly one.
     only_child: Vec<Option<usize>>,
-    /// Rest-pose span of the rig's template, for marker scaling.
+    /// The skeleton the set's offsets were measured on, whose bones suits scale from.
+    measured_on: Skeleton,
+    /// Its rest-pose span, for marker scaling.
     template_span: f32,
 }
 
@@ -651,8 +654,9 @@ impl Synthesizer {
                 }
             })
             .collect();
-        let template_span = span(&template);
-        Ok(Synthesizer { rig, markers, config, corruptor, neighbours, only_child, template_span })
+        let measured_on = markers.measured_skeleton(&rig);
+        let template_span = span(&measured_on);
+        Ok(Synthesizer { rig, markers, config, corruptor, neighbours, only_child, measured_on, template_span })
     }
 
     /// The configuration in force.
@@ -832,7 +836,7 @@ impl Synthesizer {
         let radius = uniform(&mut rng, v.radius);
         let overall = span(skeleton) / self.template_span;
         let overall = if overall.is_finite() && overall > 0.0 { overall } else { 1.0 };
-        let rig = self.rig.joints();
+        let measured = &self.measured_on.joints;
         let mut set = self.markers.clone();
         for marker in &mut set.markers {
             // Every marker takes the same draws, so one marker's geometry never moves
@@ -843,9 +847,9 @@ impl Synthesizer {
             let mut outward = None;
             for inf in &mut marker.influences {
                 let (scaled, across) = match self.only_child[inf.joint] {
-                    Some(c) if rig[c].offset.length() > 1e-3 => {
-                        let d = rig[c].offset.normalize();
-                        let along = skeleton.joints[c].offset.length() / rig[c].offset.length();
+                    Some(c) if measured[c].offset.length() > 1e-3 => {
+                        let d = measured[c].offset.normalize();
+                        let along = skeleton.joints[c].offset.length() / measured[c].offset.length();
                         let a = inf.offset.dot(d);
                         let across = inf.offset - d * a;
                         (across * overall + d * (a * along), across)

@@ -37,6 +37,10 @@ JSON, one object:
   markers.
 - `stands_for` (optional): the marker of the shipped model's suit (`cmu41`) at about the same
   place, whose input this one fills (Plug-in Gait's `LASI` for `LFWT`).
+- `measured_on` (optional): the skeleton the offsets were measured on, each rig joint's
+  rest offset from its parent (`{"pelvis": [0, 0, 0], "left_hip": [0.09, -0.05, -0.1], ...}`,
+  every joint); a synthetic suit on another body scales each offset from these bones
+  ([`crate::generate`]). Default: the rig's template. `cmu41`'s is HDM05's.
 - `segment` instead of `influences`: only the joint the marker moves with
   (`{"name": "LKNE", "segment": "left_hip"}`); its place is found on the take it is solved
   on ([`Marker::placed`] false). A suit of one's own can be no more than that.
@@ -99,7 +103,6 @@ use serde::{Deserialize, Serialize};
 use std::ops::Range;
 
 const CMU41: &str = include_str!("../assets/markersets/cmu41.json");
-const CMU41_SKELETON: &str = include_str!("../assets/markersets/cmu41_skeleton.json");
 
 /// The suits shipped beside `cmu41` (`assets/markersets/suits.md` says where each comes
 /// from), in the order [`MarkerSet::shipped`] lists them.
@@ -169,6 +172,9 @@ pub enum MarkerSetError {
         /// The earlier one.
         other: String,
     },
+    /// A `measured_on` skeleton that lacks a joint of the rig, or names one it lacks.
+    #[error("`measured_on` must give the bone of every joint of the rig: `{0}` is missing or not a joint of it")]
+    MeasuredOn(String),
     /// A marker given both a segment and influences.
     #[error("marker `{0}`: give either its `segment` (placed on the take) or its `influences`, not both")]
     SegmentAndInfluences(String),
@@ -300,6 +306,11 @@ pub struct MarkerSet {
     pub markers: Vec<Marker>,
     /// Indices of the reference markers for rigid registration.
     pub references: Vec<usize>,
+    /// The skeleton the offsets were measured on, as each rig joint's rest offset from its
+    /// parent; `None`: the rig's own rest skeleton. A suit scaled to another body scales
+    /// from these bones (`cmu41` was measured on HDM05's, whose shank is 442 mm, not
+    /// body24's 400).
+    pub measured_on: Option<Vec<Vec3>>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -311,6 +322,9 @@ struct SetFile {
     rig: String,
     #[serde(default)]
     references: Vec<String>,
+    /// Each rig joint's rest offset from its parent on the body the offsets were measured on.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    measured_on: Option<std::collections::HashMap<String, [f32; 3]>>,
     markers: Vec<MarkerFile>,
 }
 
@@ -397,7 +411,26 @@ impl MarkerSet {
                 markers.iter().position(|m| &m.name == r).ok_or_else(|| MarkerSetError::UnknownReference(r.clone()))
             })
             .collect::<Result<_, _>>()?;
-        let set = MarkerSet { name: file.name, description: file.description, rig: file.rig, markers, references };
+        let measured_on = match file.measured_on {
+            Some(bones) => {
+                if let Some(stray) = bones.keys().find(|name| rig.index(name).is_none()) {
+                    return Err(MarkerSetError::MeasuredOn(stray.clone()));
+                }
+                let bone = |j: &crate::rig::RigJoint| {
+                    bones.get(&j.name).map(|&b| Vec3::from(b)).ok_or_else(|| MarkerSetError::MeasuredOn(j.name.clone()))
+                };
+                Some(rig.joints().iter().map(bone).collect::<Result<Vec<_>, _>>()?)
+            }
+            None => None,
+        };
+        let set = MarkerSet {
+            name: file.name,
+            description: file.description,
+            rig: file.rig,
+            markers,
+            references,
+            measured_on,
+        };
         set.validate(rig)?;
         Ok(set)
     }
@@ -407,22 +440,34 @@ impl MarkerSet {
         MarkerSet::from_json(CMU41, &Rig::body24()).expect("the shipped cmu41 set is valid (tested)")
     }
 
+    /// The skeleton the offsets were measured on (see [`MarkerSet::measured_on`]), with
+    /// the rig's end sites.
+    pub fn measured_skeleton(&self, rig: &Rig) -> Skeleton {
+        let mut skeleton = rig.skeleton();
+        if let Some(bones) = &self.measured_on {
+            for (joint, bone) in skeleton.joints.iter_mut().zip(bones) {
+                joint.offset = *bone;
+            }
+        }
+        skeleton
+    }
+
     /// Where each `cmu41` marker sits from the joints near it, as on the skeleton the set
-    /// was measured on (HDM05's Vicon solve on `body24`, `assets/markersets/cmu41_skeleton.json`):
+    /// was measured on (HDM05's Vicon solve on `body24`, [`MarkerSet::measured_on`]):
     /// from the joint it moves with, and from each of that joint's children, in the moving
     /// joint's frame. What a real suit keeps whatever the body: a knee marker on the
     /// epicondyle, level with the knee, about 6 cm out.
     pub fn cmu41_anchors() -> Vec<MarkerAnchor> {
         let rig = Rig::body24();
-        let measured_on: std::collections::HashMap<String, [f32; 3]> =
-            serde_json::from_str(CMU41_SKELETON).expect("the shipped cmu41 skeleton is valid (tested)");
+        let set = MarkerSet::cmu41();
+        let measured_on = set.measured_skeleton(&rig);
         let joints = rig.joints();
         let mut anchors = Vec::new();
-        for marker in MarkerSet::cmu41().markers {
+        for marker in set.markers {
             let Some(home) = marker.influences.first() else { continue };
             anchors.push(MarkerAnchor { marker: marker.name.clone(), joint: home.joint, offset: home.offset });
-            for (child, joint) in joints.iter().enumerate().filter(|(_, j)| j.parent == Some(home.joint)) {
-                let bone = Vec3::from(measured_on[&joint.name]);
+            for (child, _) in joints.iter().enumerate().filter(|(_, j)| j.parent == Some(home.joint)) {
+                let bone = measured_on.joints[child].offset;
                 anchors.push(MarkerAnchor { marker: marker.name.clone(), joint: child, offset: home.offset - bone });
             }
         }
@@ -434,9 +479,8 @@ impl MarkerSet {
     /// Motion Analysis, Qualisys).
     pub fn shipped() -> Vec<MarkerSet> {
         let rig = Rig::body24();
-        std::iter::once(CMU41)
-            .chain(SUITS)
-            .map(|json| MarkerSet::from_json(json, &rig).expect("the shipped suits are valid (tested)"))
+        std::iter::once(MarkerSet::cmu41())
+            .chain(SUITS.map(|json| MarkerSet::from_json(json, &rig).expect("the shipped suits are valid (tested)")))
             .collect()
     }
 
@@ -549,12 +593,31 @@ impl MarkerSet {
             .collect();
         let text = |s: &str| serde_json::to_string(s).expect("strings serialise");
         let references: Vec<String> = self.references.iter().map(|&r| text(&self.markers[r].name)).collect();
+        let measured_on = match &self.measured_on {
+            Some(bones) => {
+                let bones: Vec<String> = rig
+                    .joints()
+                    .iter()
+                    .zip(bones)
+                    .map(|(j, b)| {
+                        format!(
+                            "{}: {}",
+                            text(&j.name),
+                            serde_json::to_string(&b.to_array().map(round)).expect("numbers serialise")
+                        )
+                    })
+                    .collect();
+                format!("  \"measured_on\": {{\n    {}\n  }},\n", bones.join(",\n    "))
+            }
+            None => String::new(),
+        };
         format!(
-            "{{\n  \"name\": {},\n  \"description\": {},\n  \"rig\": {},\n  \"references\": [{}],\n  \"markers\": [\n    {}\n  ]\n}}\n",
+            "{{\n  \"name\": {},\n  \"description\": {},\n  \"rig\": {},\n  \"references\": [{}],\n{}  \"markers\": [\n    {}\n  ]\n}}\n",
             text(&self.name),
             text(&self.description),
             text(&self.rig),
             references.join(", "),
+            measured_on,
             markers.join(",\n    ")
         )
     }

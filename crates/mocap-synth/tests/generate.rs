@@ -250,8 +250,8 @@ fn suits_move_markers_along_the_skin_within_range() {
     let set_radius = config.suit.set_radius;
     let s = synth(config);
     let template = MarkerSet::cmu41();
-    // On the template body the set's offsets are not rescaled: what moves is the suit.
-    let skeleton = rig.skeleton();
+    // On the body the set was measured on its offsets are not rescaled: what moves is the suit.
+    let skeleton = template.measured_skeleton(&rig);
     let mut moved = Vec::new();
     for suit in 0..3 {
         let set = s.suit(&skeleton, 7, suit);
@@ -461,15 +461,10 @@ fn real_motions_keep_their_feet_on_the_floor() {
 }
 
 /// A synthetic suit on the very skeleton `cmu41` was calibrated on (HDM05's, retargeted onto
-/// body24) should put every marker where `cmu41` has it, give or take the suit's own
-/// displacement (at most 3 cm along the skin, 5 mm of marker radius). It does not: the
-/// along-the-bone part of each offset is scaled by the take's bone over *body24's* (shank
-/// 400 mm), while `cmu41`'s offsets were measured on HDM05's bones (shank 442 mm), so LANK
-/// lands 40 mm lower (-486 against -446 mm below the knee) and every training take carries
-/// marker-to-joint relations no real suit has (issue #24; `bench/runs/2026-12-24-suits.md`).
-/// Fixing it changes the training data: it waits for the retraining it needs.
+/// body24) puts every marker where `cmu41` has it, give or take the suit's own displacement
+/// (at most 3 cm along the skin, 5 mm of marker radius): the offsets scale from the bones
+/// they were measured on, not body24's (whose 400 mm shank put LANK 40 mm low, issue #24).
 #[test]
-#[ignore = "open defect: synthetic suits scale cmu41's offsets by body24's bones, not the HDM05 bones they were measured on"]
 fn a_suit_on_the_calibration_skeleton_keeps_the_calibrated_offsets() {
     let (Some(amc), Some(asf)) =
         (shared("testdata/asf_amc/hdm05_HDM_dg_06-03_03_120.amc"), shared("testdata/asf_amc/hdm05_HDM_dg.asf"))

@@ -9,11 +9,11 @@ residual (the skinned markers against the captured ones, over the markers seen) 
 measured, plain and with each residual capped at the fit's cutoff (so that a ghost or a
 mislabelled marker alone does not make a frame bad). A frame is bad when its capped mean is
 above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median, or its plain mean is and the
-markers beyond the cutoff show a lost limb ([`limb_lost`]: two on one limb lasting, or one
-lasting [`LASTING`] frames each side). (Bad by the capped mean alone, as first built, a frame
+markers beyond the cutoff show a lost limb ([`limb_lost`]: two on one limb missed alike in
+the next frame or the one before, or one missed alike [`LASTING`] frames each side). (Bad by the capped mean alone, as first built, a frame
 whose arm alone was lost was never solved again: CMU 135_02 kept 3.1% of its frames over
 30 mm.) Each run of bad frames is solved again from several starts, each followed by the same
-fit (more iterations), and a frame keeps whichever explains its markers best (the mean
+fit (more iterations, a wider cutoff: [`HARD_CUTOFF_SCALE`]), and a frame keeps whichever explains its markers best (the mean
 residual, each capped at the fit's cutoff so one ghost or mislabelled marker cannot decide).
 A frame bad by its plain mean alone, with no sign of a lost limb, gets only the first start,
 with [`WEAK_ITERATIONS`]:
@@ -44,6 +44,13 @@ pub(crate) const BAD_RATIO: f32 = 3.0;
 /// Gauss-Newton iterations of the fit after each new start.
 const HARD_ITERATIONS: usize = 4;
 
+/// The hard fits' cutoff, as a multiple of the take fit's: a start carried in from a good
+/// neighbour is near enough that a marker twice as far is more likely the limb than a ghost
+/// (the candidates are still compared capped at the take's cutoff). With the take's own,
+/// the production suit's right forearm, swung 200-460 mm off in a fast move of
+/// `nimble_nick_freeform_001`, stayed lost.
+const HARD_CUTOFF_SCALE: f32 = 2.0;
+
 /// Gauss-Newton iterations of the one fit a frame bad by its plain mean alone gets (carried
 /// in from the frame before).
 const WEAK_ITERATIONS: usize = 3;
@@ -58,7 +65,8 @@ const TRUNK_DEPTH: usize = 3;
 
 /// A frame's fit against its markers: the mean residual over the markers seen, the same
 /// with every residual capped at `cap` (what candidates are compared by), and the markers
-/// beyond `cap`. `None` with fewer than three markers.
+/// beyond `cap` with their misses (captured less solved). `None` with fewer than three
+/// markers.
 fn frame_residual(
     body: &Body,
     local: &[Quat],
@@ -72,12 +80,13 @@ fn frame_residual(
     let mut far = Vec::new();
     for (i, influences) in body.configuration.iter().enumerate() {
         if valid[i] {
-            let r = skin(influences, &world).distance(observed[i]);
+            let miss = observed[i] - skin(influences, &world);
+            let r = miss.length();
             sum += f64::from(r);
             capped += f64::from(r.min(cap));
             n += 1;
             if r > cap {
-                far.push(i);
+                far.push((i, miss));
             }
         }
     }
@@ -89,7 +98,7 @@ fn frame_residual(
 struct FrameFit {
     mean: f32,
     capped: f32,
-    far: Vec<usize>,
+    far: Vec<(usize, Vec3)>,
 }
 
 /// Joints apart along a chain that two far markers may move with and still show one lost
@@ -101,22 +110,30 @@ const LIMB_STEPS: usize = 2;
 /// in three thousand.
 const LASTING: usize = 2;
 
-/// Whether frame `f`'s far markers show a limb the fit lost: one far in the [`LASTING`]
-/// frames before and after too (Walk1's wrist, the only marker of its hand), or two moving
-/// with joints at most [`LIMB_STEPS`] apart along a chain (`home`: each marker's main
-/// joint), both far in a neighbouring frame too. A ghost, a mislabel or a shifted marker mostly lasts a frame.
+/// How far a far marker's miss may change from one frame to the next, as a share of its
+/// length, and still be the same miss: a lost limb misses its markers alike frame after
+/// frame, while a marker shifted at random (or a ghost) misses anew each time.
+const SAME_MISS: f32 = 0.5;
+
+/// Whether frame `f`'s far markers show a limb the fit lost: one far, missed alike, in the
+/// [`LASTING`] frames before and after too (Walk1's wrist, the only marker of its hand), or
+/// two moving with joints at most [`LIMB_STEPS`] apart along a chain (`home`: each marker's
+/// main joint), both missed alike in a neighbouring frame too. A ghost, a mislabel or a
+/// shifted marker mostly lasts a frame, or misses differently in the next.
 fn limb_lost(body: &Body, home: &[usize], fits: &[Option<FrameFit>], f: usize) -> bool {
     let far = |g: usize| fits.get(g).and_then(|s| s.as_ref()).map_or(&[][..], |s| &s.far[..]);
-    let far_at = |g: usize, i: usize| far(g).contains(&i);
-    let lasting = |i: usize| far_at(f.wrapping_sub(1), i) || far_at(f + 1, i);
+    let same_at = |g: usize, &(i, miss): &(usize, Vec3)| {
+        far(g).iter().any(|&(k, other)| k == i && other.distance(miss) <= SAME_MISS * miss.length())
+    };
+    let lasting = |far: &(usize, Vec3)| same_at(f.wrapping_sub(1), far) || same_at(f + 1, far);
     let around = (1..=LASTING).flat_map(|d| [f.wrapping_sub(d), f + d]);
-    if far(f).iter().any(|&i| around.clone().all(|g| far_at(g, i))) {
+    if far(f).iter().any(|m| around.clone().all(|g| same_at(g, m))) {
         return true;
     }
     let up =
         |a: usize, b: usize| std::iter::successors(Some(a), |&k| body.parents[k]).take(LIMB_STEPS + 1).any(|k| k == b);
     let linked = |a: usize, b: usize| up(a, b) || up(b, a);
-    let here: Vec<usize> = far(f).iter().copied().filter(|&i| lasting(i)).collect();
+    let here: Vec<usize> = far(f).iter().filter(|m| lasting(m)).map(|&(i, _)| i).collect();
     here.iter().enumerate().any(|(k, &a)| here[k + 1..].iter().any(|&b| linked(home[a], home[b])))
 }
 
@@ -219,7 +236,7 @@ pub(crate) fn resolve_hard_frames(
     }
     let (plans, pattern, pose_prior) = fit_parts(body, settings);
     let fit = FramePlan { plans: &plans, pattern: &pattern, pose_prior: &pose_prior };
-    let hard = Refinement { iterations: HARD_ITERATIONS, ..*settings };
+    let hard = Refinement { iterations: HARD_ITERATIONS, cutoff: settings.cutoff * HARD_CUTOFF_SCALE, ..*settings };
     let trunk = trunk_markers(body);
     // A start fitted to frame `f`'s markers, with its capped residual.
     let light = Refinement { iterations: WEAK_ITERATIONS, ..*settings };
@@ -429,6 +446,28 @@ mod tests {
             let after = fit(&local, &root, f);
             assert!(after.mean < 0.005, "frame {f}: {after:?} after the re-solve, {before:?} before");
         }
+    }
+
+    #[test]
+    fn markers_missed_alike_frame_after_frame_show_a_lost_limb_and_shifted_ones_do_not() {
+        let (parents, offsets, configuration, ..) = roll(1);
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
+        let home: Vec<usize> = configuration.iter().map(|c| main_influence(c).unwrap().1.joint).collect();
+        let set = MarkerSet::cmu41();
+        let (elbow, wrist) = (set.index("RELB").unwrap(), set.index("RWRA").unwrap());
+        let fits = |misses: [[Vec3; 2]; 3]| -> Vec<Option<FrameFit>> {
+            misses
+                .into_iter()
+                .map(|[e, w]| Some(FrameFit { mean: 0.05, capped: 0.02, far: vec![(elbow, e), (wrist, w)] }))
+                .collect()
+        };
+        let (e, w) = (Vec3::new(0.0, 0.2, -0.1), Vec3::new(0.1, 0.3, 0.0));
+        // An arm swung off: its markers missed alike in the frames around.
+        let swung = fits([[e, w], [e * 1.1, w * 0.9], [e * 1.2, w * 0.8]]);
+        assert!(limb_lost(&body, &home, &swung, 1));
+        // The same markers shifted anew in each frame (the corruption's shifts, ghosts).
+        let shifted = fits([[-e, Vec3::new(w.z, w.y, w.x)], [e, w], [Vec3::new(e.z, e.x, e.y), -w]]);
+        assert!(!limb_lost(&body, &home, &shifted, 1));
     }
 
     #[test]
