@@ -124,7 +124,10 @@ def check_rig(bpy, lib, arm, onto, frames):
         heads = np.array([list(pb.head) for pb in pose])
         worst = max(worst, float(np.abs((heads @ mw[:3, :3].T + mw[:3, 3]) * metres - world[f]).max()))
         lengths = np.array([(pb.tail - pb.head).length for pb in pose])
-        assert np.abs(lengths - rest_length).max() < 1e-5 * rest_length.max()
+        # Blender's pose matrices are float32: their rounding grows with the distance from
+        # the armature's origin (170 cm away in a cm rig), not with a bone's length.
+        extent = max(rest_length.max(), float(np.abs(heads).max()))
+        assert np.abs(lengths - rest_length).max() < 1e-5 * extent
     # The keyed bones turn away from their rest pose somewhere in the take.
     keyed = [n for n in names if arm.pose.bones[n].rotation_mode == "QUATERNION"
              and any(fc.data_path == arm.pose.bones[n].path_from_id("rotation_quaternion")

@@ -54,13 +54,15 @@ fn a_suit_given_only_by_segments_solves_the_production_take() {
     assert_eq!(solved.suit.name, "my-production-suit");
     assert!(solved.suit.forced && solved.suit.matched == 53, "{}", solved.suit.summary());
     // Every marker is placed on its segment from the take: solved markers land near the
-    // captured ones (median a few millimetres; measured 4.7 mm, every marker's median
-    // under 12 mm), though the frames the network started badly are not all recovered.
+    // captured ones (median a few millimetres; measured 4.5 mm, every marker's median
+    // under 12 mm). Measured 7.6% of frames over 30 mm (11.4% before the re-solve's wider
+    // cutoff brought back the right forearm of the fast moves), each only by markers over
+    // 100 mm off: mostly RTOE, a metre from the foot at the end of the take.
     let residuals = solved.residuals(&take).unwrap();
     assert!(residuals.median < 0.008, "{}", residuals.summary());
     let worst = residuals.worst_marker().unwrap();
     assert!(worst.1 < 0.02, "{}", residuals.summary());
-    assert!(residuals.share_over(FLAG_RESIDUAL) < 0.25, "{}", residuals.summary());
+    assert!(residuals.share_over(FLAG_RESIDUAL) < 0.1, "{}", residuals.summary());
 }
 
 #[test]
@@ -84,9 +86,9 @@ fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
         let solved = Model::MocapSolver(Box::new(model)).solve_capture(&take, &SolveOptions::default()).unwrap();
         solved.error_against(&truth.skeleton, &truth.motion).unwrap().aligned_mm
     };
-    // Measured: 16.2 mm with the network's skeleton, 11.2 anchored. (The anchors were
+    // Measured: 14.5 mm with the network's skeleton, 11.1 anchored. (The anchors were
     // measured on this take's Vicon solve, so this checks that they hold, not how well they
-    // carry to other takes: CMU 135_02, held out, went from 53.4 to 39.5 mm.)
+    // carry to other takes: CMU 135_02, held out, went from 53.0 to 38.5 mm.)
     let (free, anchored) = (error(0.0), error(mocap_solver::refine::ANATOMICAL_ANCHOR_FRAMES));
     assert!(anchored < free - 3.0, "JPE against Vicon: {free:.1} mm free, {anchored:.1} mm anchored");
 }

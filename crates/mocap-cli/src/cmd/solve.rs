@@ -68,9 +68,9 @@ pub struct SolveArgs {
     pub no_smoothing: bool,
     /// Calibrate the body with each marker held near where a real suit puts it from its
     /// joints (measured on a Vicon solve), rather than where the network says: joints and
-    /// bone lengths closer to a Vicon solve on real captures (CMU 135_02: 53 -> 40 mm), worse
-    /// on the synthetic data the shipped model was trained on, whose suits are not so
-    /// placed. MoCap-Solver, on takes in its own suit (cmu41).
+    /// bone lengths closer to a Vicon solve on real captures (CMU 135_02: 53 -> 39 mm), worse
+    /// on the synthetic validation split, whose bodies come in every size (the held places
+    /// are one body's). MoCap-Solver, on takes in its own suit (cmu41).
     #[arg(long)]
     pub anatomical_calibration: bool,
     #[command(flatten)]
