@@ -86,7 +86,11 @@ fn frame_residual(
             capped += f64::from(r.min(cap));
             n += 1;
             if r > cap {
-                far.push((i, miss));
+                // Most frames have no far marker, some one: room for one, not a Vec's first four.
+                if far.is_empty() {
+                    far.reserve_exact(1);
+                }
+                far.push((i as u32, miss));
             }
         }
     }
@@ -98,7 +102,8 @@ fn frame_residual(
 struct FrameFit {
     mean: f32,
     capped: f32,
-    far: Vec<(usize, Vec3)>,
+    /// Marker indices as u32: an hour-long take keeps 216,000 frames' of these.
+    far: Vec<(u32, Vec3)>,
 }
 
 /// Joints apart along a chain that two far markers may move with and still show one lost
@@ -122,10 +127,10 @@ const SAME_MISS: f32 = 0.5;
 /// shifted marker mostly lasts a frame, or misses differently in the next.
 fn limb_lost(body: &Body, home: &[usize], fits: &[Option<FrameFit>], f: usize) -> bool {
     let far = |g: usize| fits.get(g).and_then(|s| s.as_ref()).map_or(&[][..], |s| &s.far[..]);
-    let same_at = |g: usize, &(i, miss): &(usize, Vec3)| {
+    let same_at = |g: usize, &(i, miss): &(u32, Vec3)| {
         far(g).iter().any(|&(k, other)| k == i && other.distance(miss) <= SAME_MISS * miss.length())
     };
-    let lasting = |far: &(usize, Vec3)| same_at(f.wrapping_sub(1), far) || same_at(f + 1, far);
+    let lasting = |far: &(u32, Vec3)| same_at(f.wrapping_sub(1), far) || same_at(f + 1, far);
     let around = (1..=LASTING).flat_map(|d| [f.wrapping_sub(d), f + d]);
     if far(f).iter().any(|m| around.clone().all(|g| same_at(g, m))) {
         return true;
@@ -133,7 +138,7 @@ fn limb_lost(body: &Body, home: &[usize], fits: &[Option<FrameFit>], f: usize) -
     let up =
         |a: usize, b: usize| std::iter::successors(Some(a), |&k| body.parents[k]).take(LIMB_STEPS + 1).any(|k| k == b);
     let linked = |a: usize, b: usize| up(a, b) || up(b, a);
-    let here: Vec<usize> = far(f).iter().filter(|m| lasting(m)).map(|&(i, _)| i).collect();
+    let here: Vec<usize> = far(f).iter().filter(|m| lasting(m)).map(|&(i, _)| i as usize).collect();
     here.iter().enumerate().any(|(k, &a)| here[k + 1..].iter().any(|&b| linked(home[a], home[b])))
 }
 
@@ -458,7 +463,9 @@ mod tests {
         let fits = |misses: [[Vec3; 2]; 3]| -> Vec<Option<FrameFit>> {
             misses
                 .into_iter()
-                .map(|[e, w]| Some(FrameFit { mean: 0.05, capped: 0.02, far: vec![(elbow, e), (wrist, w)] }))
+                .map(|[e, w]| {
+                    Some(FrameFit { mean: 0.05, capped: 0.02, far: vec![(elbow as u32, e), (wrist as u32, w)] })
+                })
                 .collect()
         };
         let (e, w) = (Vec3::new(0.0, 0.2, -0.1), Vec3::new(0.1, 0.3, 0.0));
