@@ -1098,6 +1098,18 @@ mod tests {
             "{tail}"
         );
         assert_eq!(set(&format!("{ok},{}", m("A", &inf("neck", 1.0))), refs), "marker name `A` is used twice");
+        let measured = |bones: &str| {
+            let json = format!(r#"{{"name": "s", "rig": "body24", "measured_on": {{{bones}}}, "markers": [{ok}]}}"#);
+            MarkerSet::from_json(&json, &rig).map(|_| ()).unwrap_err().to_string()
+        };
+        assert_eq!(
+            measured(r#""pelvis": [0, 0, 0]"#),
+            "`measured_on` must give the bone of every joint of the rig: `left_hip` is missing or not a joint of it"
+        );
+        assert_eq!(
+            measured(r#""tail": [0, 0, 0]"#),
+            "`measured_on` must give the bone of every joint of the rig: `tail` is missing or not a joint of it"
+        );
         assert_eq!(
             set(&format!("{ok},{}", m("D", &[inf("neck", 1.5), inf("head", -0.5)].join(","))), refs),
             "marker `D`: weight -0.5 of joint `head` is not positive"
