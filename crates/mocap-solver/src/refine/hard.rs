@@ -7,16 +7,25 @@ side, an arm swung the other way) settles in the wrong minimum: the fit ignores 
 beyond its cutoff, so a limb it lost stays lost. After the take's fit, every frame's mean
 residual (the skinned markers against the captured ones, over the markers seen) is
 measured, plain and with each residual capped at the fit's cutoff (so that a ghost or a
-mislabelled marker alone does not make a frame bad). A frame is bad when its capped mean is
-above [`BAD_FLOOR`] and [`BAD_RATIO`] times the take's median, or its plain mean is and the
-markers beyond the cutoff show a lost limb ([`limb_lost`]: two on one limb missed alike in
-the next frame or the one before, or one missed alike [`LASTING`] frames each side). (Bad by the capped mean alone, as first built, a frame
-whose arm alone was lost was never solved again: CMU 135_02 kept 3.1% of its frames over
-30 mm.) Each run of bad frames is solved again from several starts, each followed by the same
-fit (more iterations, a wider cutoff: [`HARD_CUTOFF_SCALE`]), and a frame keeps whichever explains its markers best (the mean
-residual, each capped at the fit's cutoff so one ghost or mislabelled marker cannot decide).
-A frame bad by its plain mean alone, with no sign of a lost limb, gets only the first start,
-with [`WEAK_ITERATIONS`]:
+mislabelled marker alone does not make a frame bad), and each frame is given a [`Trouble`]:
+
+- **the body lost**: the capped mean is above [`BAD_FLOOR`] and [`BAD_RATIO`] times the
+  take's median. Solved again from every start below;
+- **a limb lost**: a marker beyond the cutoff is missed alike in a neighbouring frame, or
+  was fitted there although its capture hardly moved ([`limb_lost`]). Solved again from the
+  carried starts, the second only if the first left a marker beyond the cutoff. Bad by the
+  capped mean alone, as first built, a frame whose arm alone was lost was never solved
+  again (CMU 135_02 kept 3.1% of its frames over 30 mm); bad by the plain mean too, as
+  next, a hand's only marker lost was not either (EVaRT's wrists: 5.3% of frames over
+  30 mm, 0.4% now);
+- **bad by the plain mean alone**, with no sign of a lost limb (ghosts, shifted markers: a
+  third of the bundled sample's frames): one fit carried in from the frame before, with
+  [`WEAK_ITERATIONS`].
+
+Each run of frames in trouble is solved again from these starts, each followed by the same
+fit (more iterations, a wider cutoff: [`HARD_CUTOFF_SCALE`]), and a frame keeps whichever
+explains its markers best (the mean residual, each capped at the take's cutoff so one ghost
+or mislabelled marker cannot decide):
 
 - the pose of the frame before, carried frame by frame into the run from its good start
   (forward), then the same from its good end (backward): a neighbour a model frame away is
@@ -86,15 +95,16 @@ fn frame_residual(
             capped += f64::from(r.min(cap));
             n += 1;
             if r > cap {
-                // Most frames have no far marker, some one: room for one, not a Vec's first four.
-                if far.is_empty() {
-                    far.reserve_exact(1);
-                }
                 far.push((i as u32, miss));
             }
         }
     }
-    (n >= 3).then(|| FrameFit { mean: (sum / n as f64) as f32, capped: (capped / n as f64) as f32, far })
+    // Kept as a boxed slice, no spare room: most frames have no far marker, some one.
+    (n >= 3).then(|| FrameFit {
+        mean: (sum / n as f64) as f32,
+        capped: (capped / n as f64) as f32,
+        far: far.into_boxed_slice(),
+    })
 }
 
 /// See [`frame_residual`].
@@ -103,43 +113,34 @@ struct FrameFit {
     mean: f32,
     capped: f32,
     /// Marker indices as u32: an hour-long take keeps 216,000 frames' of these.
-    far: Vec<(u32, Vec3)>,
+    far: Box<[(u32, Vec3)]>,
 }
-
-/// Joints apart along a chain that two far markers may move with and still show one lost
-/// limb: an elbow marker (upper arm) and a wrist marker (hand) are two.
-const LIMB_STEPS: usize = 2;
-
-/// Frames before and after a lone far marker must be far too to show a lost limb: a marker
-/// shifted at random a frame in five (the synthetic corruption at its worst) is so one frame
-/// in three thousand.
-const LASTING: usize = 2;
 
 /// How far a far marker's miss may change from one frame to the next, as a share of its
 /// length, and still be the same miss: a lost limb misses its markers alike frame after
 /// frame, while a marker shifted at random (or a ghost) misses anew each time.
 const SAME_MISS: f32 = 0.5;
 
-/// Whether frame `f`'s far markers show a limb the fit lost: one far, missed alike, in the
-/// [`LASTING`] frames before and after too (Walk1's wrist, the only marker of its hand), or
-/// two moving with joints at most [`LIMB_STEPS`] apart along a chain (`home`: each marker's
-/// main joint), both missed alike in a neighbouring frame too. A ghost, a mislabel or a
-/// shifted marker mostly lasts a frame, or misses differently in the next.
-fn limb_lost(body: &Body, home: &[usize], fits: &[Option<FrameFit>], f: usize) -> bool {
-    let far = |g: usize| fits.get(g).and_then(|s| s.as_ref()).map_or(&[][..], |s| &s.far[..]);
-    let same_at = |g: usize, &(i, miss): &(u32, Vec3)| {
-        far(g).iter().any(|&(k, other)| k == i && other.distance(miss) <= SAME_MISS * miss.length())
-    };
-    let lasting = |far: &(u32, Vec3)| same_at(f.wrapping_sub(1), far) || same_at(f + 1, far);
-    let around = (1..=LASTING).flat_map(|d| [f.wrapping_sub(d), f + d]);
-    if far(f).iter().any(|m| around.clone().all(|g| same_at(g, m))) {
-        return true;
-    }
-    let up =
-        |a: usize, b: usize| std::iter::successors(Some(a), |&k| body.parents[k]).take(LIMB_STEPS + 1).any(|k| k == b);
-    let linked = |a: usize, b: usize| up(a, b) || up(b, a);
-    let here: Vec<usize> = far(f).iter().filter(|m| lasting(m)).map(|&(i, _)| i as usize).collect();
-    here.iter().enumerate().any(|(k, &a)| here[k + 1..].iter().any(|&b| linked(home[a], home[b])))
+/// Whether frame `f`'s fit lost a limb: a far marker missed alike in the frame before or
+/// after (a limb swung the wrong way), or fitted there although its capture hardly moved
+/// (the solve jumped, not the marker: EVaRT's left forearm, the only markers of its arm,
+/// flipped to 200-400 mm off and back from one frame to the next). A marker shifted at
+/// random, a ghost or a mislabel misses anew, and its capture jumps with it.
+/// `markers` and `valid` hold `m` cells a frame.
+fn limb_lost(fits: &[Option<FrameFit>], markers: &[Vec3], valid: &[bool], m: usize, f: usize) -> bool {
+    let Some(here) = fits[f].as_ref() else { return false };
+    let neighbours = [f.wrapping_sub(1), f + 1];
+    here.far.iter().any(|&(i, miss)| {
+        let i = i as usize;
+        neighbours.iter().any(|&g| {
+            let Some(there) = fits.get(g).and_then(|s| s.as_ref()) else { return false };
+            let bound = SAME_MISS * miss.length();
+            match there.far.iter().find(|&&(k, _)| k as usize == i) {
+                Some(&(_, other)) => other.distance(miss) <= bound,
+                None => valid[g * m + i] && markers[g * m + i].distance(markers[f * m + i]) <= bound,
+            }
+        })
+    })
 }
 
 /// Markers carried mostly by a trunk joint (see [`TRUNK_DEPTH`]).
@@ -211,7 +212,6 @@ pub(crate) fn resolve_hard_frames(
     }
     let cap = settings.cutoff.max(1e-3);
     let cells = |f: usize| f * m..(f + 1) * m;
-    let home: Vec<usize> = body.configuration.iter().map(|c| main_influence(c).map_or(0, |(_, i)| i.joint)).collect();
     let score = |local: &[Quat], root: &[Vec3], f: usize| {
         frame_residual(body, &local[f * j..(f + 1) * j], root[f], &markers[cells(f)], &valid[cells(f)], cap)
     };
@@ -222,21 +222,16 @@ pub(crate) fn resolve_hard_frames(
     }
     let k = means.len() / 2;
     let median = *means.select_nth_unstable_by(k, f32::total_cmp).1;
+    drop(means);
     let threshold = BAD_FLOOR.max(BAD_RATIO * median);
-    // A limb the fit lost leaves its markers beyond the cutoff, where the capped mean hardly
-    // sees them (135_02's right arm in the fast strikes): bad by the plain mean then. A frame
-    // bad by the plain mean alone, with no sign of a lost limb (mostly ghosts or shifted
-    // markers), is only tried once, from the frame before, with fewer iterations: a corrupted
-    // take has many (a third of the bundled sample's frames).
-    let over_by_mean = |fits: &[Option<FrameFit>], f: usize| fits[f].as_ref().is_some_and(|s| s.mean > threshold);
-    let strong = |fits: &[Option<FrameFit>], f: usize| {
-        fits[f]
-            .as_ref()
-            .is_some_and(|s| s.capped > threshold || (s.mean > threshold && limb_lost(body, &home, fits, f)))
+    let trouble_of = |fits: &[Option<FrameFit>], f: usize| match fits[f].as_ref() {
+        Some(s) if s.capped > threshold => Trouble::Body,
+        Some(s) if !s.far.is_empty() && limb_lost(fits, markers, valid, m, f) => Trouble::Limb,
+        Some(s) if s.mean > threshold => Trouble::Mean,
+        _ => Trouble::None,
     };
-    let mut bad: Vec<bool> = (0..frames).map(|f| over_by_mean(&scores, f)).collect();
-    let mut only_weak: Vec<bool> = (0..frames).map(|f| bad[f] && !strong(&scores, f)).collect();
-    if !bad.contains(&true) {
+    let mut trouble: Vec<Trouble> = (0..frames).map(|f| trouble_of(&scores, f)).collect();
+    if !trouble.iter().any(|&t| t != Trouble::None) {
         return;
     }
     let (plans, pattern, pose_prior) = fit_parts(body, settings);
@@ -254,7 +249,7 @@ pub(crate) fn resolve_hard_frames(
     };
     for _ in 0..ROUNDS {
         let mut runs: Vec<(usize, usize)> = Vec::new();
-        for f in (0..frames).filter(|&f| bad[f]) {
+        for f in (0..frames).filter(|&f| trouble[f] != Trouble::None) {
             match runs.last_mut() {
                 Some((_, end)) if *end + 1 == f => *end = f,
                 _ => runs.push((f, f)),
@@ -263,78 +258,123 @@ pub(crate) fn resolve_hard_frames(
         if runs.is_empty() {
             break;
         }
-        let (local_now, root_now): (&[Quat], &[Vec3]) = (local, root);
-        let solved: Vec<Vec<(Vec<Quat>, Vec3, f32)>> = runs
-            .par_iter()
-            .map(|&(a, b)| {
-                let pose = |f: usize| (local_now[f * j..(f + 1) * j].to_vec(), root_now[f]);
-                let mut best: Vec<(Vec<Quat>, Vec3, f32)> = (a..=b)
-                    .map(|f| {
-                        let (l, r) = pose(f);
-                        let s = score(local_now, root_now, f).map_or(f32::INFINITY, |s| s.capped);
-                        (l, r, s)
-                    })
-                    .collect();
-                let keep = |best: &mut (Vec<Quat>, Vec3, f32), candidate: (Vec<Quat>, Vec3, f32)| {
-                    if candidate.2 < best.2 {
-                        *best = candidate;
-                    }
-                };
-                // The frame's own fit, turned onto its trunk markers.
-                for (f, slot) in (a..=b).zip(best.iter_mut()) {
-                    if only_weak[f] {
-                        continue;
-                    }
-                    let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
-                    if let Some(start) = reoriented(body, &trunk, &slot.0, slot.1, o, v) {
-                        keep(slot, fitted(f, start, false));
-                    }
+        // Each run starts from its neighbours' poses (in the frames between runs, read by
+        // both runs beside them) and writes its own frames in place: an hour-long take's runs
+        // hold tens of megabytes of poses, and tens of thousands of copied neighbours too.
+        let mut between: Vec<(&[Quat], &[Vec3])> = Vec::with_capacity(runs.len() + 1);
+        let mut chunks = Vec::with_capacity(runs.len());
+        let (mut rest_local, mut rest_root, mut rest_scores, mut done) = (&mut *local, &mut *root, &mut scores[..], 0);
+        for &(a, b) in &runs {
+            let (gap_local, tail) = std::mem::take(&mut rest_local).split_at_mut((a - done) * j);
+            let (run_local, tail) = tail.split_at_mut((b + 1 - a) * j);
+            rest_local = tail;
+            let (gap_root, tail) = std::mem::take(&mut rest_root).split_at_mut(a - done);
+            let (run_root, tail) = tail.split_at_mut(b + 1 - a);
+            rest_root = tail;
+            let (run_scores, tail) = std::mem::take(&mut rest_scores)[a - done..].split_at_mut(b + 1 - a);
+            rest_scores = tail;
+            between.push((gap_local, gap_root));
+            chunks.push((run_local, run_root, run_scores));
+            done = b + 1;
+        }
+        between.push((rest_local, rest_root));
+        let neighbours = |i: usize| {
+            let ((before_local, before_root), (after_local, after_root)) = (between[i], between[i + 1]);
+            [
+                before_root.last().map(|&r| (before_local[before_local.len() - j..].to_vec(), r)),
+                after_root.first().map(|&r| (after_local[..j].to_vec(), r)),
+            ]
+        };
+        chunks.into_par_iter().zip(runs.par_iter()).enumerate().for_each(|(i, ((local, root, scores), &(a, b)))| {
+            let best = scores.iter().map(|s| s.as_ref().map_or(f32::INFINITY, |s| s.capped)).collect();
+            let mut run = Run { first: a, joints: j, local, root, best };
+            // The frame's own fit, turned onto its trunk markers.
+            for f in (a..=b).filter(|&f| trouble[f] == Trouble::Body) {
+                let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
+                let (l, r) = run.pose(f);
+                if let Some(start) = reoriented(body, &trunk, &l, r, o, v) {
+                    run.keep(f, fitted(f, start, false));
                 }
-                // Carried in from the good frame before, then from the good frame after.
-                let passes: [(Option<usize>, Vec<usize>); 2] = [
-                    (a.checked_sub(1), (a..=b).collect()),
-                    ((b + 1 < frames).then_some(b + 1), (a..=b).rev().collect()),
-                ];
-                for (pass, (neighbour, order)) in passes.into_iter().enumerate() {
-                    let Some(neighbour) = neighbour else { continue };
-                    let mut carried = pose(neighbour);
-                    for f in order {
-                        let slot = &mut best[f - a];
-                        if only_weak[f] && pass > 0 {
-                            carried = (slot.0.clone(), slot.1);
-                            continue;
-                        }
-                        let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
-                        if !only_weak[f]
+            }
+            // Carried in from the good frame before, then from the good frame after.
+            let [before, after] = neighbours(i);
+            let passes = [(before, (a..=b).collect::<Vec<_>>()), (after, (a..=b).rev().collect())];
+            for (pass, (neighbour, order)) in passes.into_iter().enumerate() {
+                let Some(mut carried) = neighbour else { continue };
+                for f in order {
+                    let weak = trouble[f] == Trouble::Mean;
+                    let (o, v) = (&markers[cells(f)], &valid[cells(f)]);
+                    // A lost limb the forward pass found needs no second start.
+                    let found = |run: &Run| {
+                        let (l, r) = run.pose(f);
+                        trouble[f] == Trouble::Limb
+                            && frame_residual(body, &l, r, o, v, cap).is_some_and(|s| s.far.is_empty())
+                    };
+                    if pass == 0 || !(weak || found(&run)) {
+                        if trouble[f] == Trouble::Body
                             && let Some(start) = reoriented(body, &trunk, &carried.0, carried.1, o, v)
                         {
-                            keep(slot, fitted(f, start, false));
+                            run.keep(f, fitted(f, start, false));
                         }
-                        keep(slot, fitted(f, carried, only_weak[f]));
-                        carried = (slot.0.clone(), slot.1);
+                        run.keep(f, fitted(f, carried, weak));
                     }
+                    carried = run.pose(f);
                 }
-                best
+            }
+            // Only the runs' frames moved: they are scored again, their neighbours keep theirs.
+            for (f, score) in (a..=b).zip(scores.iter_mut()) {
+                let (l, r) = run.pose(f);
+                *score = frame_residual(body, &l, r, &markers[cells(f)], &valid[cells(f)], cap);
+            }
+        });
+        // A second round for the frames still in trouble, but not those bad by the mean alone.
+        trouble = (0..frames)
+            .map(|f| match (trouble[f], trouble_of(&scores, f)) {
+                (Trouble::None | Trouble::Mean, _) | (_, Trouble::Mean) => Trouble::None,
+                (_, now) => now,
             })
             .collect();
-        for (&(a, _), run) in runs.iter().zip(solved) {
-            for (f, (l, r, _)) in (a..).zip(run) {
-                local[f * j..(f + 1) * j].copy_from_slice(&l);
-                root[f] = r;
-            }
-        }
-        // Only the runs' frames moved: they are scored again, their neighbours keep theirs.
-        let (local_now, root_now): (&[Quat], &[Vec3]) = (local, root);
-        let moved: Vec<usize> = (0..frames).filter(|&f| bad[f]).collect();
-        let rescored: Vec<Option<FrameFit>> = moved.par_iter().map(|&f| score(local_now, root_now, f)).collect();
-        for (f, s) in moved.into_iter().zip(rescored) {
-            scores[f] = s;
-        }
-        for (f, bad) in bad.iter_mut().enumerate() {
-            *bad = *bad && !only_weak[f] && strong(&scores, f);
-        }
-        only_weak.fill(false);
     }
+}
+
+/// A run of frames being solved again: its poses, in place, and the capped residual of each.
+struct Run<'a> {
+    first: usize,
+    joints: usize,
+    local: &'a mut [Quat],
+    root: &'a mut [Vec3],
+    best: Vec<f32>,
+}
+
+impl Run<'_> {
+    fn pose(&self, f: usize) -> (Vec<Quat>, Vec3) {
+        let k = f - self.first;
+        (self.local[k * self.joints..(k + 1) * self.joints].to_vec(), self.root[k])
+    }
+
+    /// Frame `f` takes the candidate if it explains its markers better.
+    fn keep(&mut self, f: usize, (local, root, capped): (Vec<Quat>, Vec3, f32)) {
+        let k = f - self.first;
+        if capped < self.best[k] {
+            self.local[k * self.joints..(k + 1) * self.joints].copy_from_slice(&local);
+            self.root[k] = root;
+            self.best[k] = capped;
+        }
+    }
+}
+
+/// What a frame's fit shows (see the module documentation), and so which starts it gets.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Trouble {
+    None,
+    /// Bad by its plain mean alone, with no sign of a lost limb (mostly ghosts or shifted
+    /// markers: a third of the bundled sample's frames): one fit carried in from the frame
+    /// before, with [`WEAK_ITERATIONS`].
+    Mean,
+    /// A limb lost ([`limb_lost`]), the rest fitted: the fits carried in from both sides.
+    Limb,
+    /// Bad by the capped mean, the body itself lost: every start.
+    Body,
 }
 
 #[cfg(test)]
@@ -454,27 +494,81 @@ mod tests {
     }
 
     #[test]
-    fn markers_missed_alike_frame_after_frame_show_a_lost_limb_and_shifted_ones_do_not() {
-        let (parents, offsets, configuration, ..) = roll(1);
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
-        let home: Vec<usize> = configuration.iter().map(|c| main_influence(c).unwrap().1.joint).collect();
-        let set = MarkerSet::cmu41();
-        let (elbow, wrist) = (set.index("RELB").unwrap(), set.index("RWRA").unwrap());
-        let fits = |misses: [[Vec3; 2]; 3]| -> Vec<Option<FrameFit>> {
-            misses
-                .into_iter()
-                .map(|[e, w]| {
-                    Some(FrameFit { mean: 0.05, capped: 0.02, far: vec![(elbow as u32, e), (wrist as u32, w)] })
-                })
-                .collect()
+    fn markers_missed_alike_or_fitted_next_door_show_a_lost_limb_and_shifted_ones_do_not() {
+        let (elbow, wrist, m) = (3usize, 7usize, 10usize);
+        let fit = |far: Vec<(usize, Vec3)>| {
+            Some(FrameFit { mean: 0.05, capped: 0.02, far: far.into_iter().map(|(i, v)| (i as u32, v)).collect() })
         };
+        // Three frames of a body standing still: every capture where the fit puts it.
+        let still = vec![Vec3::new(0.1, 0.2, 1.0); 3 * m];
+        let valid = vec![true; 3 * m];
         let (e, w) = (Vec3::new(0.0, 0.2, -0.1), Vec3::new(0.1, 0.3, 0.0));
         // An arm swung off: its markers missed alike in the frames around.
-        let swung = fits([[e, w], [e * 1.1, w * 0.9], [e * 1.2, w * 0.8]]);
-        assert!(limb_lost(&body, &home, &swung, 1));
+        let swung = [
+            fit(vec![(elbow, e), (wrist, w)]),
+            fit(vec![(elbow, e * 1.1), (wrist, w * 0.9)]),
+            fit(vec![(wrist, w * 0.8)]),
+        ];
+        assert!(limb_lost(&swung, &still, &valid, m, 1));
+        // A hand's only marker missed alike the frame after, alone.
+        let hand = [fit(vec![]), fit(vec![(wrist, w)]), fit(vec![(wrist, w * 1.2)])];
+        assert!(limb_lost(&hand, &still, &valid, m, 1));
         // The same markers shifted anew in each frame (the corruption's shifts, ghosts).
-        let shifted = fits([[-e, Vec3::new(w.z, w.y, w.x)], [e, w], [Vec3::new(e.z, e.x, e.y), -w]]);
-        assert!(!limb_lost(&body, &home, &shifted, 1));
+        let shifted = [
+            fit(vec![(elbow, -e), (wrist, Vec3::new(w.y, -w.x, w.z))]),
+            fit(vec![(elbow, e), (wrist, w)]),
+            fit(vec![(elbow, Vec3::new(e.z, e.x, e.y)), (wrist, -w)]),
+        ];
+        assert!(!limb_lost(&shifted, &still, &valid, m, 1));
+        // Fitted in the frames around, missed in the middle one: the solve jumped if the
+        // capture stayed (a flipped forearm), the capture did if it moved with the miss.
+        let jumped = [fit(vec![]), fit(vec![(wrist, w)]), fit(vec![])];
+        assert!(limb_lost(&jumped, &still, &valid, m, 1));
+        let mut moved = still.clone();
+        moved[m + wrist] += w;
+        assert!(!limb_lost(&jumped, &moved, &valid, m, 1));
+        // A neighbour that did not see the marker says nothing.
+        let mut unseen = valid.clone();
+        (unseen[wrist], unseen[2 * m + wrist]) = (false, false);
+        assert!(!limb_lost(&jumped, &still, &unseen, m, 1));
+    }
+
+    #[test]
+    fn a_hand_whose_only_marker_the_fit_lost_is_found_again() {
+        let frames = 60;
+        let (parents, offsets, configuration, truth, truth_root, markers) = roll(frames);
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
+        let (j, m) = (parents.len(), configuration.len());
+        let valid = vec![true; markers.len()];
+        // The start: the truth, but for a run of frames whose right hand is turned over, so
+        // that its one marker (RFIN) is beyond the fit's cutoff and the frame's mean residual
+        // is still low.
+        let hand = Rig::body24().index("right_hand").unwrap();
+        let finger = MarkerSet::cmu41().index("RFIN").unwrap();
+        let offset = configuration[finger][0].offset;
+        let turn = Quat::from_axis_angle(offset.any_orthonormal_vector(), std::f32::consts::PI);
+        let lost = 20..32;
+        let mut local = truth.clone();
+        for f in lost.clone() {
+            local[f * j + hand] = (local[f * j + hand] * turn).normalize();
+        }
+        let mut root = truth_root.clone();
+        refine_take(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
+        let fit = |local: &[Quat], root: &[Vec3], f: usize| {
+            let cells = f * m..(f + 1) * m;
+            frame_residual(&body, &local[f * j..(f + 1) * j], root[f], &markers[cells.clone()], &valid[cells], 0.1)
+                .unwrap()
+        };
+        let before = fit(&local, &root, 25);
+        assert!(before.mean < BAD_FLOOR && before.far.len() == 1, "{before:?}");
+        resolve_hard_frames(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
+        for f in lost {
+            let after = fit(&local, &root, f);
+            assert!(
+                after.far.is_empty() && after.mean < 0.005,
+                "frame {f}: {after:?} after the re-solve, {before:?} before"
+            );
+        }
     }
 
     #[test]
