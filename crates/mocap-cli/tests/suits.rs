@@ -55,9 +55,11 @@ fn a_suit_given_only_by_segments_solves_the_production_take() {
     assert!(solved.suit.forced && solved.suit.matched == 53, "{}", solved.suit.summary());
     // Every marker is placed on its segment from the take: solved markers land near the
     // captured ones (median a few millimetres; measured 4.5 mm, every marker's median
-    // under 12 mm). Measured 7.6% of frames over 30 mm (11.4% before the re-solve's wider
-    // cutoff brought back the right forearm of the fast moves), each only by markers over
-    // 100 mm off: mostly RTOE, a metre from the foot at the end of the take.
+    // under 12 mm). Measured 8.8% of frames over 30 mm, each only by markers over 100 mm off:
+    // RTOE, which from frame 975 labels a point 1.3 m above the floor. (11.4% before the
+    // re-solve's wider cutoff brought back the right forearm of the fast moves; 7.6% before
+    // a lost hand was re-solved too, which took the left hand's markers over 100 mm off from
+    // 33-41 frames to 4 and moved the right foot onto its markers, away from RTOE.)
     let residuals = solved.residuals(&take).unwrap();
     assert!(residuals.median < 0.008, "{}", residuals.summary());
     let worst = residuals.worst_marker().unwrap();
