@@ -409,16 +409,7 @@ impl Residuals {
     /// Runs of frames (first and last index, from 0) whose mean residual is over
     /// `threshold` metres.
     pub fn frames_over(&self, threshold: f32) -> Vec<(usize, usize)> {
-        let mut runs: Vec<(usize, usize)> = Vec::new();
-        for (f, &r) in self.per_frame.iter().enumerate() {
-            if r > threshold {
-                match runs.last_mut() {
-                    Some(run) if run.1 + 1 == f => run.1 = f,
-                    _ => runs.push((f, f)),
-                }
-            }
-        }
-        runs
+        runs_where(self.per_frame.iter().map(|&r| r > threshold))
     }
 
     /// The share of frames whose mean residual is over `threshold` metres.
@@ -447,21 +438,12 @@ impl Residuals {
         if runs.is_empty() {
             s += &format!("; no frame over {:.0} mm", 1000.0 * FLAG_RESIDUAL);
         } else {
-            const SHOWN: usize = 8;
-            let mut listed: Vec<String> = runs
-                .iter()
-                .take(SHOWN)
-                .map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") })
-                .collect();
-            if runs.len() > SHOWN {
-                listed.push(format!("and {} more runs", runs.len() - SHOWN));
-            }
             s += &format!(
                 "; {:.1}% of frames with a mean residual over {:.0} mm, a pose the solve missed or \
                  mislabelled or ghost markers in the capture (frames from 0: {})",
                 100.0 * self.share_over(FLAG_RESIDUAL),
                 1000.0 * FLAG_RESIDUAL,
-                listed.join(", ")
+                listed(&runs)
             );
             let by_far = self.frames_only_by_far_markers(FLAG_RESIDUAL);
             if by_far > 0 {
@@ -477,7 +459,17 @@ impl Residuals {
                 );
             }
         }
+        let unseen = self.frames_unseen();
+        if !unseen.is_empty() {
+            s += &format!("; no marker of the suit in frames {}", listed(&unseen));
+        }
         s
+    }
+
+    /// Runs of frames (first and last index, from 0) where the capture has none of the
+    /// solved markers: the solve there is carried from the frames beside them.
+    pub fn frames_unseen(&self) -> Vec<(usize, usize)> {
+        runs_where(self.per_frame.iter().map(|r| r.is_nan()))
     }
 
     /// Frames over `threshold` by their mean residual but not without the markers over
@@ -489,6 +481,29 @@ impl Residuals {
             .filter(|&(&all, &near)| all > threshold && (near.is_nan() || near <= threshold))
             .count()
     }
+}
+
+/// Runs of frame ranges, at most eight shown: `3, 10-12, and 4 more runs`.
+fn listed(runs: &[(usize, usize)]) -> String {
+    const SHOWN: usize = 8;
+    let mut listed: Vec<String> =
+        runs.iter().take(SHOWN).map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") }).collect();
+    if runs.len() > SHOWN {
+        listed.push(format!("and {} more runs", runs.len() - SHOWN));
+    }
+    listed.join(", ")
+}
+
+/// Runs (first and last index) of the frames where `flags` is true.
+fn runs_where(flags: impl Iterator<Item = bool>) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (f, _) in flags.enumerate().filter(|&(_, flag)| flag) {
+        match runs.last_mut() {
+            Some(run) if run.1 + 1 == f => run.1 = f,
+            _ => runs.push((f, f)),
+        }
+    }
+    runs
 }
 
 /// The `q` quantile of `values` (reordered; NaN if empty).
@@ -735,8 +750,9 @@ mod tests {
             "residual median 4.0 mm, worst marker B 20.0 mm; 50.0% of frames with a mean residual over 30 mm, a \
              pose the solve missed or mislabelled or ghost markers in the capture (frames from 0: 1-2, 5); 1 of those \
              frames are within 30 mm without the markers over 100 mm off (most often A in 1 frames): mislabelled or \
-             ghost markers, or a limb the solve missed"
+             ghost markers, or a limb the solve missed; no marker of the suit in frames 3"
         );
+        assert_eq!(r.frames_unseen(), vec![(3, 3)]);
         assert_eq!(r.frames_only_by_far_markers(FLAG_RESIDUAL), 1);
         assert_eq!(quantile(&mut [3.0, 1.0, 2.0], 0.5), 2.0);
     }

@@ -334,7 +334,49 @@ pub fn fit_take(
         refine_take(&body, local, root, markers, valid, &polish);
     }
     hard::resolve_hard_frames(&body, local, root, markers, valid, settings);
+    carry_into_unseen_frames(local, root, valid);
     (offsets, configuration)
+}
+
+/// Frames where the capture has no marker at all get their pose from the frames beside them:
+/// turned and moved evenly from the last seen frame to the next (slerp, lerp), or held from
+/// the nearest one at the take's ends. The networks' pose there is a guess from nothing (the
+/// last 24 frames of `c3dorg_s11_evart`, markerless, flailed), and an animator would rather
+/// see the body carried through the dropout. `local` holds `local.len() / root.len()` joints
+/// a frame, `valid` as many cells a frame as the take has markers.
+fn carry_into_unseen_frames(local: &mut [Quat], root: &mut [Vec3], valid: &[bool]) {
+    let frames = root.len();
+    if frames == 0 {
+        return;
+    }
+    let (j, m) = (local.len() / frames, valid.len() / frames);
+    let seen: Vec<bool> = (0..frames).map(|f| valid[f * m..(f + 1) * m].contains(&true)).collect();
+    let mut f = 0;
+    while f < frames {
+        if seen[f] {
+            f += 1;
+            continue;
+        }
+        let end = (f..frames).find(|&g| seen[g]).unwrap_or(frames);
+        let (before, after) = (f.checked_sub(1), (end < frames).then_some(end));
+        for g in f..end {
+            match (before, after) {
+                (Some(a), Some(b)) => {
+                    let t = (g - a) as f32 / (b - a) as f32;
+                    for k in 0..j {
+                        local[g * j + k] = local[a * j + k].slerp(local[b * j + k], t);
+                    }
+                    root[g] = root[a].lerp(root[b], t);
+                }
+                (Some(held), None) | (None, Some(held)) => {
+                    local.copy_within(held * j..(held + 1) * j, g * j);
+                    root[g] = root[held];
+                }
+                (None, None) => return,
+            }
+        }
+        f = end;
+    }
 }
 
 /// A marker further than its cutoff from where the body puts it is re-placed when its spread
@@ -766,6 +808,36 @@ fn add_marker(system: &mut BlockSystem, plan: &MarkerPlan, axes: &[DVec3], r: DV
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frames_without_markers_are_carried_from_the_frames_beside_them() {
+        // Six frames of two joints and two markers: seen in frames 1 and 4 only.
+        let turn = |a: f32| [Quat::from_rotation_z(a), Quat::from_rotation_x(-a)];
+        let mut local: Vec<Quat> = (0..6).flat_map(|f| turn(0.1 * f as f32 + 2.0 * (f % 2) as f32)).collect();
+        let mut root: Vec<Vec3> = (0..6).map(|f| Vec3::new(f as f32, 0.0, 9.0 * (f % 2) as f32)).collect();
+        let seen = |f: usize| f == 1 || f == 4;
+        let valid: Vec<bool> = (0..6).flat_map(|f| [seen(f), false]).collect();
+        let (kept_local, kept_root) = (local.clone(), root.clone());
+        carry_into_unseen_frames(&mut local, &mut root, &valid);
+        for f in [1, 4] {
+            assert_eq!((&local[2 * f..2 * f + 2], root[f]), (&kept_local[2 * f..2 * f + 2], kept_root[f]));
+        }
+        // Before the first seen frame and after the last: held.
+        assert_eq!((&local[0..2], root[0]), (&kept_local[2..4], kept_root[1]));
+        assert_eq!((&local[10..12], root[5]), (&kept_local[8..10], kept_root[4]));
+        // Between: a third and two thirds of the way.
+        for (f, t) in [(2, 1.0 / 3.0), (3, 2.0 / 3.0)] {
+            assert!(root[f].distance(kept_root[1].lerp(kept_root[4], t)) < 1e-6, "{f}: {}", root[f]);
+            for k in 0..2 {
+                let want = kept_local[2 + k].slerp(kept_local[8 + k], t);
+                assert!(local[2 * f + k].abs_diff_eq(want, 1e-6), "frame {f} joint {k}");
+            }
+        }
+        // A take with no marker at all is left as it is.
+        let (mut l, mut r) = (kept_local.clone(), kept_root.clone());
+        carry_into_unseen_frames(&mut l, &mut r, &[false; 12]);
+        assert_eq!((l, r), (kept_local, kept_root));
+    }
 
     /// A three-joint chain with three markers per joint.
     fn chain() -> (Vec<Option<usize>>, Vec<Vec3>, Vec<Vec<Influence>>) {
