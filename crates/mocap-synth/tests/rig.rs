@@ -295,6 +295,10 @@ fn every_shipped_suit_is_valid_and_round_trips_its_file() {
         for (k, s) in stood.iter().enumerate() {
             assert!(cmu41.index(s).is_some() && !stood[..k].contains(s), "{}: {s}", suit.name);
         }
+        // Every suit's offsets are on the skeleton cmu41's were measured on (HDM05's), so a
+        // marker copied from cmu41 is scaled to a synthetic body as cmu41's own is: placed
+        // by body24's bones, the copies sat 4 cm off along the shank.
+        assert_eq!(suit.measured_on, cmu41.measured_on, "{}", suit.name);
     }
     let sizes: Vec<usize> = suits.iter().map(|s| s.markers.len()).collect();
     assert_eq!(sizes, [41, 39, 53, 56, 41, 26, 55]);
