@@ -68,7 +68,7 @@ pub struct SolveArgs {
     pub no_smoothing: bool,
     /// Calibrate the body with each marker held near where a real suit puts it from its
     /// joints (measured on a Vicon solve), rather than where the network says: joints and
-    /// bone lengths closer to a Vicon solve on real captures (CMU 135_02: 53 -> 39 mm), worse
+    /// bone lengths closer to a Vicon solve on real captures (CMU 135_02: 52.5 -> 37.9 mm), worse
     /// on the synthetic validation split, whose bodies come in every size (the held places
     /// are one body's). MoCap-Solver, on takes in its own suit (cmu41).
     #[arg(long)]

@@ -461,20 +461,19 @@ mod tests {
         assert_eq!(good, kept);
     }
 
-    #[test]
-    fn an_arm_the_fit_lost_is_found_again() {
-        let frames = 60;
-        let (parents, offsets, configuration, truth, truth_root, markers) = roll(frames);
+    /// A 60-frame roll whose start is the truth but for frames [`TURNED`], where `joint` is
+    /// turned further by `turn` (its markers beyond the fit's cutoff, so the fit alone leaves
+    /// it there), fitted as a take: frame 25's fit before the re-solve, and each turned
+    /// frame's after.
+    fn turned_joint_resolved(joint: &str, turn: Quat) -> (FrameFit, Vec<FrameFit>) {
+        let (parents, offsets, configuration, truth, truth_root, markers) = roll(60);
         let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
         let (j, m) = (parents.len(), configuration.len());
         let valid = vec![true; markers.len()];
-        // The start: the truth, but for a run of frames whose right arm is swung far from its
-        // markers, beyond the fit's cutoff, so the fit alone leaves it there.
-        let shoulder = Rig::body24().index("right_shoulder").unwrap();
-        let lost = 20..32;
+        let joint = Rig::body24().index(joint).unwrap();
         let mut local = truth.clone();
-        for f in lost.clone() {
-            local[f * j + shoulder] = (local[f * j + shoulder] * Quat::from_rotation_y(2.0)).normalize();
+        for f in TURNED {
+            local[f * j + joint] = (local[f * j + joint] * turn).normalize();
         }
         let mut root = truth_root.clone();
         refine_take(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
@@ -484,11 +483,20 @@ mod tests {
                 .unwrap()
         };
         let before = fit(&local, &root, 25);
+        resolve_hard_frames(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
+        (before, TURNED.map(|f| fit(&local, &root, f)).collect())
+    }
+
+    /// The frames [`turned_joint_resolved`] turns.
+    const TURNED: std::ops::Range<usize> = 20..32;
+
+    #[test]
+    fn an_arm_the_fit_lost_is_found_again() {
+        // The right arm swung far from its markers.
+        let (before, after) = turned_joint_resolved("right_shoulder", Quat::from_rotation_y(2.0));
         // Bad by the mean, not by the capped mean: only the arm's markers are off.
         assert!(before.mean > 0.03 && before.capped < 0.03, "{before:?}");
-        resolve_hard_frames(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
-        for f in lost {
-            let after = fit(&local, &root, f);
+        for (f, after) in TURNED.zip(after) {
             assert!(after.mean < 0.005, "frame {f}: {after:?} after the re-solve, {before:?} before");
         }
     }
@@ -535,35 +543,14 @@ mod tests {
 
     #[test]
     fn a_hand_whose_only_marker_the_fit_lost_is_found_again() {
-        let frames = 60;
-        let (parents, offsets, configuration, truth, truth_root, markers) = roll(frames);
-        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
-        let (j, m) = (parents.len(), configuration.len());
-        let valid = vec![true; markers.len()];
-        // The start: the truth, but for a run of frames whose right hand is turned over, so
-        // that its one marker (RFIN) is beyond the fit's cutoff and the frame's mean residual
-        // is still low.
-        let hand = Rig::body24().index("right_hand").unwrap();
-        let finger = MarkerSet::cmu41().index("RFIN").unwrap();
-        let offset = configuration[finger][0].offset;
+        // The right hand turned over, so that its one marker (RFIN) is beyond the fit's
+        // cutoff and the frame's mean residual is still low.
+        let set = MarkerSet::cmu41();
+        let offset = set.markers[set.index("RFIN").unwrap()].influences[0].offset;
         let turn = Quat::from_axis_angle(offset.any_orthonormal_vector(), std::f32::consts::PI);
-        let lost = 20..32;
-        let mut local = truth.clone();
-        for f in lost.clone() {
-            local[f * j + hand] = (local[f * j + hand] * turn).normalize();
-        }
-        let mut root = truth_root.clone();
-        refine_take(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
-        let fit = |local: &[Quat], root: &[Vec3], f: usize| {
-            let cells = f * m..(f + 1) * m;
-            frame_residual(&body, &local[f * j..(f + 1) * j], root[f], &markers[cells.clone()], &valid[cells], 0.1)
-                .unwrap()
-        };
-        let before = fit(&local, &root, 25);
+        let (before, after) = turned_joint_resolved("right_hand", turn);
         assert!(before.mean < BAD_FLOOR && before.far.len() == 1, "{before:?}");
-        resolve_hard_frames(&body, &mut local, &mut root, &markers, &valid, &Refinement::default());
-        for f in lost {
-            let after = fit(&local, &root, f);
+        for (f, after) in TURNED.zip(after) {
             assert!(
                 after.far.is_empty() && after.mean < 0.005,
                 "frame {f}: {after:?} after the re-solve, {before:?} before"
