@@ -53,18 +53,20 @@ fn a_suit_given_only_by_segments_solves_the_production_take() {
     let solved = model.solve_capture(&take, &SolveOptions { suit: Some(suit), ..SolveOptions::default() }).unwrap();
     assert_eq!(solved.suit.name, "my-production-suit");
     assert!(solved.suit.forced && solved.suit.matched == 53, "{}", solved.suit.summary());
+    // From frame 975 the label RTOE sits on the right inner-wrist marker (RIWR is gone
+    // there): given back to RIWR (measured: 115 of those 126 frames; in the others it is
+    // not within 3 cm of RIWR's solved place), and then no frame is over 30 mm. Without
+    // the relabelling, 8.8% of frames were, each only by RTOE.
+    let relabels: Vec<(&str, &str)> = solved.relabels.iter().map(|r| (r.label.as_str(), r.marker.as_str())).collect();
+    assert_eq!(relabels, [("Nick01:RTOE", "RIWR")]);
+    assert!(solved.relabels[0].frames.iter().all(|&(a, _)| a >= 975) && solved.relabels[0].frame_count() > 100);
     // Every marker is placed on its segment from the take: solved markers land near the
-    // captured ones (median a few millimetres; measured 4.5 mm, every marker's median
-    // under 12 mm). Measured 8.8% of frames over 30 mm, each only by markers over 100 mm off:
-    // RTOE, which from frame 975 labels a point 1.3 m above the floor. (11.4% before the
-    // re-solve's wider cutoff brought back the right forearm of the fast moves; 7.6% before
-    // a lost hand was re-solved too, which took the left hand's markers over 100 mm off from
-    // 33-41 frames to 4 and moved the right foot onto its markers, away from RTOE.)
+    // captured ones (measured: median 4.5 mm, every marker's median under 12 mm).
     let residuals = solved.residuals(&take).unwrap();
     assert!(residuals.median < 0.008, "{}", residuals.summary());
     let worst = residuals.worst_marker().unwrap();
     assert!(worst.1 < 0.02, "{}", residuals.summary());
-    assert!(residuals.share_over(FLAG_RESIDUAL) < 0.1, "{}", residuals.summary());
+    assert_eq!(residuals.share_over(FLAG_RESIDUAL), 0.0, "{}", residuals.summary());
 }
 
 #[test]

@@ -15,6 +15,7 @@ use crate::inference::ModelError;
 pub use crate::interface::Solver;
 use crate::interface::SuitMarkers;
 use crate::registration::marker_reliability;
+use crate::relabel::{Relabel, find_relabels, relabelled};
 use crate::solver::MocapSolverModel;
 use crate::suit::{SuitMatch, check_inputs, choose_suit, match_suit};
 use glam::DVec3;
@@ -113,6 +114,10 @@ pub struct SolvedCapture {
     /// and unit ([`mocap_core::orient::body_assumption`]): the capture was turned and scaled
     /// by it before solving, so the solve is in that frame. Its warnings are for the user.
     pub assumed: Option<Assumption>,
+    /// Points the capture's labeller gave the wrong label, found by a first solve and
+    /// solved as the markers they are ([`crate::relabel`]); residuals and clean markers
+    /// count them so.
+    pub relabels: Vec<Relabel>,
 }
 
 impl SolvedCapture {
@@ -143,8 +148,7 @@ impl SolvedCapture {
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
-        let capture = &*self.oriented(capture);
-        self.check_capture(capture)?;
+        let capture = &*self.as_solved(capture)?;
         Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
     }
 
@@ -154,8 +158,7 @@ impl SolvedCapture {
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn residuals(&self, capture: &MarkerTake) -> Result<Residuals, ModelError> {
-        let capture = &*self.oriented(capture);
-        self.check_capture(capture)?;
+        let capture = &*self.as_solved(capture)?;
         let n = capture.labels.len();
         let matched: Vec<(usize, usize)> =
             self.columns.iter().enumerate().filter_map(|(m, c)| c.map(|c| (m, c))).collect();
@@ -204,6 +207,16 @@ impl SolvedCapture {
         Ok(Residuals { per_frame, per_frame_near, far_markers, per_marker_median: per_marker, median, p95 })
     }
 
+    /// The capture oriented and relabelled as it was solved, checked to be the one solved.
+    fn as_solved<'a>(&self, capture: &'a MarkerTake) -> Result<Cow<'a, MarkerTake>, ModelError> {
+        let oriented = self.oriented(capture);
+        self.check_capture(&oriented)?;
+        Ok(match (oriented, self.relabels.is_empty()) {
+            (take, true) => take,
+            (take, false) => Cow::Owned(relabelled(&take, &self.relabels)),
+        })
+    }
+
     fn check_capture(&self, capture: &MarkerTake) -> Result<(), ModelError> {
         let solved = self.motion.frame_count();
         if capture.frames != solved || self.columns.iter().flatten().any(|&c| c >= capture.labels.len()) {
@@ -231,6 +244,7 @@ impl SolvedCapture {
                 self.ignored.join(", ")
             ));
         }
+        warnings.extend(self.relabels.iter().map(Relabel::summary));
         warnings
     }
 
@@ -613,6 +627,39 @@ impl Model {
         let assumed = body_assumption(take);
         let oriented = oriented(take, assumed.as_ref());
         let take = &*oriented;
+        let (mut skeleton, mut motion, mut configuration) = self.solve_found(take, &found, own, options)?;
+        // Points handed to the wrong label, given back and solved again.
+        let names: Vec<String> = found.suit.markers.iter().map(|m| m.name.clone()).collect();
+        let mut relabels = find_relabels(take, &found.columns, &names, &skeleton, &motion, &configuration);
+        if relabels.iter().any(|r| r.lasting(take.frame_rate)) {
+            (skeleton, motion, configuration) = self.solve_found(&relabelled(take, &relabels), &found, own, options)?;
+            relabels.iter_mut().for_each(|r| r.solved_again = true);
+        }
+        Ok(SolvedCapture {
+            solver: self.kind(),
+            skeleton,
+            motion,
+            configuration,
+            matched: found.matched(&take.labels),
+            missing: found.missing(),
+            ignored: found.ignored(&take.labels),
+            markers: names,
+            suit: SuitChoice::of(&found, self.marker_names().len()),
+            columns: found.columns,
+            assumed,
+            relabels,
+        })
+    }
+
+    /// Solves `take` (upright, in metres) in the suit `found` (`own`: the model's own suit,
+    /// in its order) at the model's rate, the animation resampled back to the take's.
+    fn solve_found(
+        &self,
+        take: &MarkerTake,
+        found: &SuitMatch,
+        own: bool,
+        options: &SolveOptions,
+    ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
         let rate = self.frame_rate();
         let resample = (take.frame_rate - rate).abs() > 1e-6;
         let at_rate = if resample { Cow::Owned(take.resampled(rate)) } else { Cow::Borrowed(take) };
@@ -637,19 +684,7 @@ impl Model {
         };
         let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
         fit_frame_count(&mut motion, take.frames);
-        Ok(SolvedCapture {
-            solver: self.kind(),
-            skeleton,
-            motion,
-            configuration,
-            matched: found.matched(&take.labels),
-            missing: found.missing(),
-            ignored: found.ignored(&take.labels),
-            markers: found.suit.markers.iter().map(|m| m.name.clone()).collect(),
-            suit: SuitChoice::of(&found, names.len()),
-            columns: found.columns,
-            assumed,
-        })
+        Ok((skeleton, motion, configuration))
     }
 }
 

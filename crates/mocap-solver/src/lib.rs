@@ -44,6 +44,7 @@ pub mod outliers;
 pub mod pose_prior;
 pub mod refine;
 pub mod registration;
+pub mod relabel;
 pub mod skeletal;
 pub mod smoothing;
 pub mod solver;

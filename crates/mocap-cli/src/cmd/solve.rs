@@ -283,6 +283,7 @@ fn report(input: &Path, solved: &SolvedCapture, clean: &CleanMarkers, residuals:
         "suit": solved.suit,
         "missing_markers": solved.missing,
         "ignored_points": solved.ignored,
+        "relabelled": solved.relabels,
         "markers": solved.markers.iter().zip(&solved.columns).enumerate().filter_map(|(k, (name, column))| {
             let column = clean.columns.binary_search(&(*column)?).ok()?;
             Some(serde_json::json!({

@@ -1,0 +1,257 @@
+/*!
+Label repair: points a capture's labeller handed to the wrong marker, found from a first
+solve and given back to the marker they are.
+
+A labeller that loses a marker sometimes passes its label on to another one: in
+`nimble_nick_freeform_001` (Vicon) the label RTOE sits on the right inner-wrist marker for the
+last 126 frames, 1.3 m above the floor, while RIWR is gone. Neither the network nor the fit
+can explain such a point; it only pulls the foot and flags every frame. So after a first solve
+a point is taken for another marker when
+
+- it is over [`FAR_RESIDUAL`] from its own label's solved place (no pose the solve missed is
+  that far once a take is fitted),
+- the capture lacks that other marker in the frame, and the point is within [`SWAP_NEAR`] of
+  its solved place, and
+- no other solved marker is within [`SWAP_MARGIN`] times that distance (the point is
+  unambiguous).
+
+[`find_relabels`] lists such points as runs of frames per label and marker; residuals and
+clean markers count them as the markers they are ([`relabelled`]), and the front ends say what
+was moved. A label held for [`RESOLVE_SECONDS`] or more in one run pulls the fit: the take is
+then solved again with the points moved. Shorter ones the network already rides over (it was
+trained on label swaps of 0.05 s and more, Holden's, and a swap whose partner is occluded
+leaves just such a point), and a second solve doubles the time. A
+point a ghost or a shift put near an absent marker's place meets the same tests, and moving
+it is then as right as the solve's place for that marker.
+*/
+
+use crate::capture::FAR_RESIDUAL;
+use mocap_core::{MarkerTake, Motion, Skeleton, Vec3};
+use mocap_synth::markerset::{Influence, skin};
+use std::collections::BTreeMap;
+
+/// The largest distance, metres, of a point from the solved place of the marker it is taken
+/// for: the solve's own error on a well-seen limb, with room to spare.
+pub const SWAP_NEAR: f32 = 0.03;
+
+/// How much nearer the point must be to that marker's solved place than to any other
+/// solved marker's.
+pub const SWAP_MARGIN: f32 = 2.0;
+
+/// The shortest run of one relabelling, seconds, that has the take solved again.
+pub const RESOLVE_SECONDS: f64 = 0.1;
+
+/// A label that held another marker's point in some frames.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Relabel {
+    /// The capture's label of the point (as in the file, prefix kept).
+    pub label: String,
+    /// The suit marker the point is.
+    pub marker: String,
+    /// The capture columns of the label and of the marker.
+    #[serde(skip)]
+    pub columns: (usize, usize),
+    /// Frames (capture frames from 0), as inclusive runs.
+    pub frames: Vec<(usize, usize)>,
+    /// Whether the take was solved again with the point moved (see [`RESOLVE_SECONDS`]).
+    pub solved_again: bool,
+}
+
+impl Relabel {
+    /// Frames in all.
+    pub fn frame_count(&self) -> usize {
+        self.frames.iter().map(|(a, b)| b - a + 1).sum()
+    }
+
+    /// Whether one run lasts [`RESOLVE_SECONDS`] at `frame_rate`.
+    pub fn lasting(&self, frame_rate: f64) -> bool {
+        let longest = self.frames.iter().map(|(a, b)| b - a + 1).max().unwrap_or(0);
+        longest as f64 >= RESOLVE_SECONDS * frame_rate
+    }
+
+    /// One sentence for the user.
+    pub fn summary(&self) -> String {
+        let runs: Vec<String> =
+            self.frames.iter().map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") }).collect();
+        let solved = if self.solved_again { ", and solved again" } else { "" };
+        format!(
+            "{}'s point was {}'s in {} frame(s) (from 0: {}): relabelled{solved}",
+            self.label,
+            self.marker,
+            self.frame_count(),
+            runs.join(", "),
+        )
+    }
+}
+
+/// The points of `take` (solved as `skeleton`, `motion` and `configuration`, its suit
+/// markers `names` in the capture's `columns`) that are another marker's (see the
+/// [module docs](self)).
+pub fn find_relabels(
+    take: &MarkerTake,
+    columns: &[Option<usize>],
+    names: &[String],
+    skeleton: &Skeleton,
+    motion: &Motion,
+    configuration: &[Vec<Influence>],
+) -> Vec<Relabel> {
+    let n = take.labels.len();
+    let matched: Vec<(usize, usize)> = columns.iter().enumerate().filter_map(|(m, c)| c.map(|c| (m, c))).collect();
+    let mut found: BTreeMap<(usize, usize), Vec<usize>> = BTreeMap::new();
+    let mut solved = vec![Vec3::ZERO; matched.len()];
+    for f in 0..take.frames.min(motion.frame_count()) {
+        let seen = |c: usize| take.valid[f * n + c];
+        // Only a frame that lacks a marker can hold its point under another label.
+        if matched.iter().all(|&(_, c)| seen(c)) {
+            continue;
+        }
+        let world = motion.world_transforms(skeleton, f);
+        for (s, &(m, _)) in solved.iter_mut().zip(&matched) {
+            *s = skin(&configuration[m], &world);
+        }
+        let mut taken = Vec::new();
+        for (k, &(_, from)) in matched.iter().enumerate() {
+            if !seen(from) {
+                continue;
+            }
+            let point = take.positions[f * n + from];
+            if point.distance(solved[k]) <= FAR_RESIDUAL {
+                continue;
+            }
+            let mut order: Vec<(f32, usize)> =
+                solved.iter().enumerate().filter(|&(q, _)| q != k).map(|(q, s)| (point.distance(*s), q)).collect();
+            order.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let Some(&(near, q)) = order.first() else { continue };
+            let clear = order.get(1).is_none_or(|&(next, _)| next >= SWAP_MARGIN * near);
+            let to = matched[q].1;
+            if near <= SWAP_NEAR && clear && !seen(to) && !taken.contains(&to) {
+                taken.push(to);
+                found.entry((from, to)).or_default().push(f);
+            }
+        }
+    }
+    found
+        .into_iter()
+        .map(|((from, to), frames)| Relabel {
+            label: take.labels[from].clone(),
+            marker: names[matched.iter().find(|&&(_, c)| c == to).expect("a matched column").0].clone(),
+            columns: (from, to),
+            frames: runs(&frames),
+            solved_again: false,
+        })
+        .collect()
+}
+
+/// `take` with every relabelled point moved to its marker's column (its residual and
+/// camera mask with it), the label's column empty there.
+pub fn relabelled(take: &MarkerTake, relabels: &[Relabel]) -> MarkerTake {
+    let mut out = take.clone();
+    let n = take.labels.len();
+    for r in relabels {
+        let (from, to) = r.columns;
+        for &(a, b) in &r.frames {
+            for f in a..=b {
+                let (i, j) = (f * n + from, f * n + to);
+                out.positions[j] = take.positions[i];
+                out.valid[j] = true;
+                out.residuals[j] = take.residuals[i];
+                out.camera_masks[j] = take.camera_masks[i];
+                out.valid[i] = false;
+            }
+        }
+    }
+    out
+}
+
+/// Sorted frame numbers as inclusive runs.
+fn runs(frames: &[usize]) -> Vec<(usize, usize)> {
+    let mut out: Vec<(usize, usize)> = Vec::new();
+    for &f in frames {
+        match out.last_mut() {
+            Some((_, end)) if *end + 1 == f => *end = f,
+            _ => out.push((f, f)),
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mocap_core::Joint;
+
+    /// One joint standing still at the origin, four markers on it 0.5 m apart along X.
+    fn solve() -> (Skeleton, Motion, Vec<Vec<Influence>>, Vec<String>) {
+        let skeleton =
+            Skeleton { joints: vec![Joint { name: "root".into(), parent: None, offset: Vec3::ZERO, end_site: None }] };
+        let motion = Motion::rest(&skeleton, 100.0, 10);
+        let configuration = (0..4)
+            .map(|m| vec![Influence { joint: 0, weight: 1.0, offset: Vec3::new(0.5 * m as f32, 0.0, 0.0) }])
+            .collect();
+        (skeleton, motion, configuration, ["A", "B", "C", "D"].map(String::from).to_vec())
+    }
+
+    /// Every marker captured at its solved place in every frame.
+    fn capture() -> MarkerTake {
+        let mut take = MarkerTake::new(100.0, ["S:A", "S:B", "S:C", "S:D"].map(String::from).to_vec(), 10);
+        for f in 0..10 {
+            for m in 0..4 {
+                take.positions[f * 4 + m] = Vec3::new(0.5 * m as f32, 0.0, 0.0);
+                take.valid[f * 4 + m] = true;
+            }
+        }
+        take
+    }
+
+    #[test]
+    fn a_label_on_a_lost_markers_point_is_given_back_and_nothing_else_is() {
+        let (skeleton, motion, configuration, names) = solve();
+        let columns: Vec<Option<usize>> = (0..4).map(Some).collect();
+        let mut take = capture();
+        // Frames 3-6: B is lost and A's label sits on B's point (a centimetre off its place).
+        for f in 3..=6 {
+            take.valid[f * 4 + 1] = false;
+            take.positions[f * 4] = Vec3::new(0.51, 0.0, 0.0);
+        }
+        // Frame 8: D lost, C shifted 20 cm: far from its place, near no lost marker's.
+        take.valid[8 * 4 + 3] = false;
+        take.positions[8 * 4 + 2] = Vec3::new(1.0, 0.2, 0.0);
+        // Frame 9: D lost, C's point halfway between C's and D's places: far from C, but
+        // not within 3 cm of D.
+        take.valid[9 * 4 + 3] = false;
+        take.positions[9 * 4 + 2] = Vec3::new(1.25, 0.0, 0.0);
+        let found = find_relabels(&take, &columns, &names, &skeleton, &motion, &configuration);
+        assert_eq!(
+            found,
+            vec![Relabel {
+                label: "S:A".into(),
+                marker: "B".into(),
+                columns: (0, 1),
+                frames: vec![(3, 6)],
+                solved_again: false
+            }]
+        );
+        assert_eq!(found[0].summary(), "S:A's point was B's in 4 frame(s) (from 0: 3-6): relabelled");
+        // Four frames at 100 Hz: too brief to solve again for; at 30 Hz, long enough.
+        assert!(!found[0].lasting(100.0) && found[0].lasting(30.0));
+        let fixed = relabelled(&take, &found);
+        for f in 3..=6 {
+            assert!(!fixed.valid[f * 4] && fixed.valid[f * 4 + 1]);
+            assert_eq!(fixed.positions[f * 4 + 1], Vec3::new(0.51, 0.0, 0.0));
+        }
+        assert_eq!(fixed.valid[8 * 4 + 2..8 * 4 + 4], take.valid[8 * 4 + 2..8 * 4 + 4]);
+
+        // Two lost markers' places about as near the point: ambiguous, left as it is.
+        let mut take = capture();
+        let close = vec![
+            vec![Influence { joint: 0, weight: 1.0, offset: Vec3::ZERO }],
+            vec![Influence { joint: 0, weight: 1.0, offset: Vec3::new(0.5, 0.0, 0.0) }],
+            vec![Influence { joint: 0, weight: 1.0, offset: Vec3::new(0.52, 0.0, 0.0) }],
+            configuration[3].clone(),
+        ];
+        take.valid[1] = false;
+        take.valid[2] = false;
+        take.positions[0] = Vec3::new(0.51, 0.0, 0.0);
+        assert!(find_relabels(&take, &columns, &names, &skeleton, &motion, &close).is_empty());
+    }
+}
