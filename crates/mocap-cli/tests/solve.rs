@@ -99,6 +99,36 @@ fn truth_markers_and_report_come_with_the_solve() {
     assert_eq!(v["markers"].as_array().unwrap().len(), 41);
     let femur = v["bone_lengths_m"]["left_knee"].as_f64().unwrap();
     assert!((0.3..0.6).contains(&femur), "left thigh {femur} m");
+    // Each clean marker's residual is its distance from the input's point under that label,
+    // but where a relabelled point moved; to half the file's residual step, |POINT:SCALE| mm
+    // (0.1 mm, or coarser as far as the take's largest residuals need), the largest 0.1%
+    // read as the step's 255 (the byte's top).
+    let step = cleaned.parameters.get("POINT", "SCALE").and_then(|p| p.float()).unwrap().abs() * 1e-3;
+    let moved: Vec<u64> = v["relabelled"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|r| {
+            r["frames"].as_array().unwrap().iter().flat_map(|run| run[0].as_u64().unwrap()..=run[1].as_u64().unwrap())
+        })
+        .collect();
+    let mut compared = 0;
+    for f in (0..input.frames).filter(|&f| !moved.contains(&(f as u64))) {
+        for (c, label) in cleaned.labels.iter().enumerate() {
+            let i = f * input.labels.len() + input.marker_index(label).unwrap();
+            if input.valid[i] {
+                let cell = f * cleaned.labels.len() + c;
+                let distance = input.positions[i].distance(cleaned.positions[cell]);
+                assert!(
+                    (cleaned.residuals[cell] - distance.min(255.0 * step)).abs() <= step / 2.0 + 1e-5,
+                    "{label}, frame {f}: residual {} for {distance}",
+                    cleaned.residuals[cell]
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared > 20_000, "{compared} cells compared");
     let confidence = v["markers"][0]["mean_confidence"].as_f64().unwrap();
     assert!((0.0..=1.0).contains(&confidence));
     assert_eq!(v["confidence"]["per_frame"].as_array().unwrap().len(), input.frames);

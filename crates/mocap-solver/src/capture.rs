@@ -15,7 +15,7 @@ use crate::inference::ModelError;
 pub use crate::interface::Solver;
 use crate::interface::SuitMarkers;
 use crate::registration::marker_reliability;
-use crate::relabel::{Relabel, find_relabels, relabelled};
+use crate::relabel::{Moves, Relabel, find_relabels, relabelled};
 use crate::solver::MocapSolverModel;
 use crate::suit::{SuitMatch, check_inputs, choose_suit, match_suit};
 use glam::DVec3;
@@ -149,7 +149,14 @@ impl SolvedCapture {
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
         let capture = &*self.as_solved(capture)?;
-        Ok(clean_markers(capture, &self.columns, &self.skeleton, &self.motion, &self.configuration))
+        Ok(clean_markers(
+            capture,
+            &Moves::new(&self.relabels),
+            &self.columns,
+            &self.skeleton,
+            &self.motion,
+            &self.configuration,
+        ))
     }
 
     /// How far the solved markers are from the captured ones, frame by frame and marker by
@@ -159,7 +166,7 @@ impl SolvedCapture {
     /// If `capture` has other frames or labels than the take that was solved.
     pub fn residuals(&self, capture: &MarkerTake) -> Result<Residuals, ModelError> {
         let capture = &*self.as_solved(capture)?;
-        let n = capture.labels.len();
+        let moves = Moves::new(&self.relabels);
         let matched: Vec<(usize, usize)> =
             self.columns.iter().enumerate().filter_map(|(m, c)| c.map(|c| (m, c))).collect();
         let mut per_marker: Vec<Vec<f32>> = vec![Vec::new(); matched.len()];
@@ -170,9 +177,8 @@ impl SolvedCapture {
             let world = self.motion.world_transforms(&self.skeleton, f);
             let (mut sum, mut count, mut near_sum, mut near) = (0.0f32, 0usize, 0.0f32, 0usize);
             for (k, &(marker, column)) in matched.iter().enumerate() {
-                let i = f * n + column;
-                if capture.valid[i] {
-                    let d = capture.positions[i].distance(skin(&self.configuration[marker], &world));
+                if let Some(point) = moves.point(capture, f, column) {
+                    let d = point.distance(skin(&self.configuration[marker], &world));
                     per_marker[k].push(d);
                     sum += d;
                     count += 1;
@@ -207,14 +213,11 @@ impl SolvedCapture {
         Ok(Residuals { per_frame, per_frame_near, far_markers, per_marker_median: per_marker, median, p95 })
     }
 
-    /// The capture oriented and relabelled as it was solved, checked to be the one solved.
+    /// The capture oriented as it was solved, checked to be the one solved.
     fn as_solved<'a>(&self, capture: &'a MarkerTake) -> Result<Cow<'a, MarkerTake>, ModelError> {
         let oriented = self.oriented(capture);
         self.check_capture(&oriented)?;
-        Ok(match (oriented, self.relabels.is_empty()) {
-            (take, true) => take,
-            (take, false) => Cow::Owned(relabelled(&take, &self.relabels)),
-        })
+        Ok(oriented)
     }
 
     fn check_capture(&self, capture: &MarkerTake) -> Result<(), ModelError> {
@@ -737,6 +740,7 @@ fn fit_frame_count(motion: &mut Motion, frames: usize) {
 /// out: clean markers are the solved body's, never copies of the input).
 fn clean_markers(
     take: &MarkerTake,
+    moves: &Moves,
     columns: &[Option<usize>],
     skeleton: &Skeleton,
     motion: &Motion,
@@ -750,10 +754,10 @@ fn clean_markers(
     for f in 0..take.frames {
         let world = motion.world_transforms(skeleton, f);
         for (marker, column) in columns.iter().enumerate() {
-            let Some(c) = column.and_then(|c| kept.binary_search(&c).ok()) else { continue };
+            let Some((column, c)) = column.and_then(|c| Some((c, kept.binary_search(&c).ok()?))) else { continue };
             let p = skin(&configuration[marker], &world);
             let i = f * n + c;
-            let distance = if take.valid[i] { take.positions[i].distance(p) } else { f32::INFINITY };
+            let distance = moves.point(take, f, column).map_or(f32::INFINITY, |point| point.distance(p));
             confidence[i] = if distance.is_finite() { marker_reliability(distance) } else { 0.0 };
             clean.positions[i] = p;
             clean.valid[i] = true;

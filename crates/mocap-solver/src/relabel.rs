@@ -163,6 +163,41 @@ pub fn relabelled(take: &MarkerTake, relabels: &[Relabel]) -> MarkerTake {
     out
 }
 
+/// The relabellings of a take as moves per frame: its points as solved, read without a copy
+/// of the take (an hour-long one is hundreds of megabytes).
+#[derive(Clone, Debug, Default)]
+pub struct Moves(Vec<(usize, usize, usize)>);
+
+impl Moves {
+    /// The moves of `relabels`.
+    pub fn new(relabels: &[Relabel]) -> Moves {
+        let mut moves: Vec<(usize, usize, usize)> = relabels
+            .iter()
+            .flat_map(|r| r.frames.iter().flat_map(move |&(a, b)| (a..=b).map(move |f| (f, r.columns.0, r.columns.1))))
+            .collect();
+        moves.sort_unstable();
+        Moves(moves)
+    }
+
+    /// Column `c`'s point in frame `f` of `take` as solved: the point moved to it, none where
+    /// its own moved away, else the capture's where it has one.
+    pub fn point(&self, take: &MarkerTake, f: usize, c: usize) -> Option<Vec3> {
+        let n = take.labels.len();
+        if !self.0.is_empty() {
+            let start = self.0.partition_point(|m| m.0 < f);
+            for &(_, from, to) in self.0[start..].iter().take_while(|m| m.0 == f) {
+                if from == c {
+                    return None;
+                }
+                if to == c {
+                    return Some(take.positions[f * n + from]);
+                }
+            }
+        }
+        take.valid[f * n + c].then(|| take.positions[f * n + c])
+    }
+}
+
 /// Sorted frame numbers as inclusive runs.
 fn runs(frames: &[usize]) -> Vec<(usize, usize)> {
     let mut out: Vec<(usize, usize)> = Vec::new();
@@ -235,11 +270,21 @@ mod tests {
         // Four frames at 100 Hz: too brief to solve again for; at 30 Hz, long enough.
         assert!(!found[0].lasting(100.0) && found[0].lasting(30.0));
         let fixed = relabelled(&take, &found);
+        let moves = Moves::new(&found);
         for f in 3..=6 {
             assert!(!fixed.valid[f * 4] && fixed.valid[f * 4 + 1]);
             assert_eq!(fixed.positions[f * 4 + 1], Vec3::new(0.51, 0.0, 0.0));
+            assert_eq!((moves.point(&take, f, 0), moves.point(&take, f, 1)), (None, Some(Vec3::new(0.51, 0.0, 0.0))));
         }
         assert_eq!(fixed.valid[8 * 4 + 2..8 * 4 + 4], take.valid[8 * 4 + 2..8 * 4 + 4]);
+        for (f, c) in (0..10).flat_map(|f| (0..4).map(move |c| (f, c))) {
+            let cell = f * 4 + c;
+            assert_eq!(
+                moves.point(&take, f, c),
+                fixed.valid[cell].then(|| fixed.positions[cell]),
+                "frame {f}, column {c}"
+            );
+        }
 
         // Two lost markers' places about as near the point: ambiguous, left as it is.
         let mut take = capture();
