@@ -171,10 +171,13 @@ pub struct Moves(Vec<(usize, usize, usize)>);
 impl Moves {
     /// The moves of `relabels`.
     pub fn new(relabels: &[Relabel]) -> Moves {
-        let mut moves: Vec<(usize, usize, usize)> = relabels
-            .iter()
-            .flat_map(|r| r.frames.iter().flat_map(move |&(a, b)| (a..=b).map(move |f| (f, r.columns.0, r.columns.1))))
-            .collect();
+        // Plain loops: valgrind took the nested flat_map's state for uninitialised.
+        let mut moves = Vec::new();
+        for r in relabels {
+            for &(a, b) in &r.frames {
+                moves.extend((a..=b).map(|f| (f, r.columns.0, r.columns.1)));
+            }
+        }
         moves.sort_unstable();
         Moves(moves)
     }

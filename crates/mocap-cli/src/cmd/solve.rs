@@ -39,7 +39,9 @@ pub struct SolveArgs {
     pub markers_out: Option<PathBuf>,
     /// Also write a JSON report: residuals (per frame, per marker, the frame ranges over 30
     /// mm), per-marker confidence, the estimated bone lengths and
-    /// marker offsets, the markers the input lacked and the points it ignored.
+    /// marker offsets, the markers the input lacked, the points it ignored and the points
+    /// relabelled (a label on the point of a marker lost in that frame, given back to it and
+    /// counted so; a warning names each).
     #[arg(long, value_name = "FILE.json")]
     pub report: Option<PathBuf>,
     /// A ground-truth animation of the same take (.bvh, .bvh.gz, .fbx, .glb, or an .amc with
