@@ -25,8 +25,9 @@ default: about the 1st to 99th percentile of adult stature, women and men togeth
 a factor per bone, uniform in `1 ± `[`BodyVariation::segment`] (7%: adults' limb proportions
 vary by a few per cent), shared by the two sides of a mirror pair (`left_knee` and
 `right_knee`) so bodies stay symmetric. A take's skeleton is the retargeted source
-skeleton (the source subject's proportions: one fixed 1.55 m Daz body for the CMU BVH
-release, five HDM05 actors of 1.75 to 1.98 m) with every bone offset multiplied by its
+skeleton (the source subject's proportions: five HDM05 actors of 1.75 to 1.98 m; for the
+CMU BVH release, whose one 1.55 m Daz figure is not the performer, the rig template's, as
+its map's `lengths` asks) with every bone offset multiplied by its
 factor, then the whole skeleton scaled to the subject's height ([`stature`]), local
 rotations unchanged. So a subject is equally tall in every take, and its proportions are
 the source's, varied. The root's rest position and its translation in every frame scale by
@@ -408,7 +409,7 @@ fn head_turned_away(rig: &Rig, motion: &Motion) -> Option<(f32, usize)> {
 }
 
 /// Height of the root above the lowest joint in the rest pose.
-fn leg_height(skeleton: &Skeleton) -> f32 {
+pub(crate) fn leg_height(skeleton: &Skeleton) -> f32 {
     let rest = skeleton.rest_positions();
     rest[0].z - rest.iter().map(|p| p.z).fold(f32::INFINITY, f32::min)
 }

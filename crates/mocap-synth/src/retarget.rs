@@ -4,8 +4,11 @@ Retargeting a source motion onto a rig through a [`JointMap`], and left-right mi
 # What [`retarget`] keeps
 Each rig joint `j` follows a point `s(j)` of the source skeleton (a source joint, or a
 point fixed to one: see [`crate::rig`]). The result is a per-take skeleton with the
-rig's joints and the *source subject's* proportions, and a motion for it that plain
-forward kinematics ([`mocap_core::Motion::world_transforms`]) plays back with
+rig's joints and the *source subject's* proportions (or, when the map's
+[`BoneLengths`] says so, the rig template's bone lengths scaled to the source's stature,
+in the source's directions: then the rotations below are kept and positions are not), and
+a motion for it that plain forward kinematics ([`mocap_core::Motion::world_transforms`])
+plays back with
 
 - every rig joint at the world position of its source point, every frame (exactly, up
   to float rounding, when the map is *rigid*: see below), and
@@ -52,7 +55,8 @@ with `X = diag(-1, 1, 1)`, rotations `R' = X·R·X` (for a quaternion `(x, y, z,
 sides mirrors into one with the sides exchanged.
 */
 
-use crate::rig::{JointMap, Rig, RigError};
+use crate::generate::{leg_height, stature};
+use crate::rig::{BoneLengths, JointMap, Rig, RigError};
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
 use rayon::prelude::*;
 
@@ -124,13 +128,13 @@ pub fn retarget(
             _ => parent,
         };
     }
-    let offsets: Vec<Vec3> = (0..n)
+    let mut offsets: Vec<Vec3> = (0..n)
         .map(|j| match rig[j].parent {
             None => rest_point[j],
             Some(p) => align[p].inverse() * (rest_point[j] - rest_point[p]),
         })
         .collect();
-    let skeleton = Skeleton {
+    let build = |offsets: &[Vec3], end_scale: &dyn Fn(usize) -> f32| Skeleton {
         joints: rig
             .iter()
             .enumerate()
@@ -138,14 +142,34 @@ pub fn retarget(
                 name: rj.name.clone(),
                 parent: rj.parent,
                 offset: offsets[j],
-                // The rig's end site scaled like the bone leading to it.
-                end_site: rj.end.map(|end| {
-                    let rig_len = rj.offset.length();
-                    if rig_len > 0.0 { end * (offsets[j].length() / rig_len) } else { end }
-                }),
+                end_site: rj.end.map(|end| end * end_scale(j)),
             })
             .collect(),
     };
+    // The rig's end site scaled like the bone leading to it.
+    let source_end = |j: usize| {
+        let rig_len = rig[j].offset.length();
+        if rig_len > 0.0 { offsets[j].length() / rig_len } else { 1.0 }
+    };
+    let mut skeleton = build(&offsets, &source_end);
+    // Rig lengths: the template's bones in the source's directions, scaled to the source's
+    // stature; the root (and its path) by the legs' change, so the feet stay on the floor.
+    let mut root_scale = 1.0;
+    if map.lengths == BoneLengths::Rig {
+        let size = stature(&skeleton, target) / stature(&target.skeleton(), target);
+        let before = leg_height(&skeleton);
+        for j in 1..n {
+            let along = offsets[j].try_normalize().unwrap_or_else(|| rig[j].offset.normalize_or_zero());
+            offsets[j] = along * rig[j].offset.length() * size;
+        }
+        skeleton = build(&offsets, &|_| size);
+        root_scale = leg_height(&skeleton) / before;
+        if !(root_scale.is_finite() && root_scale > 0.0) {
+            root_scale = 1.0;
+        }
+        offsets[0] *= root_scale;
+        skeleton.joints[0].offset = offsets[0];
+    }
 
     // Per frame: world rotations of the rig joints, then local ones, and the root position.
     let frames: Vec<(Vec<Quat>, Vec3)> = (0..motion.frame_count())
@@ -177,7 +201,7 @@ pub fn retarget(
             // Same hemisphere as the previous frame, so the quaternions are continuous.
             let flip = rotations.len() >= n && rotations[rotations.len() - n].dot(q) < 0.0;
             rotations.push(if flip { -q } else { q });
-            translations.push(if j == 0 { *root } else { offsets[j] });
+            translations.push(if j == 0 { *root * root_scale } else { offsets[j] });
         }
     }
     Ok((skeleton, Motion { frame_rate: motion.frame_rate, joint_count: n, rotations, translations }))

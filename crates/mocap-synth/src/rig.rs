@@ -67,6 +67,9 @@ JSON, one object; one entry per rig joint, every rig joint mapped:
   moves rigidly with `source`. For rigs with more joints than the source has.
 - `orientation`: take the world orientation from another source joint (useful for
   leaves, whose orientation moves no other joint).
+- `lengths` (top level, optional): `"source"` (the default) keeps the source skeleton's
+  bone lengths; `"rig"` gives every bone the rig template's length in the source's
+  direction ([`BoneLengths`]), for a source whose skeleton is not the performer's.
 
 The shipped maps are `cmu_daz` (the 43-joint CMU "Daz" BVH, [`JointMap::cmu_daz`]) and
 `acclaim` (the CMU/HDM05 31-bone ASF, [`JointMap::acclaim`]); each explains its
@@ -516,6 +519,21 @@ pub struct JointMap {
     pub rig: String,
     /// One entry per rig joint.
     pub entries: Vec<MapEntry>,
+    /// Whose bone lengths the retargeted skeleton keeps.
+    pub lengths: BoneLengths,
+}
+
+/// Whose bone lengths a retargeted skeleton keeps (a map file's `"lengths"`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BoneLengths {
+    /// The source skeleton's: a performer's own proportions (the default).
+    #[default]
+    Source,
+    /// The rig template's, each bone keeping the source's direction: for sources whose
+    /// skeleton is a stock figure rather than the performer (the CMU Daz release's one
+    /// Aiko3 body, whose shin is 23% longer than its thigh).
+    Rig,
 }
 
 #[derive(Deserialize)]
@@ -525,7 +543,12 @@ struct MapFile {
     #[serde(default)]
     description: String,
     rig: String,
+    #[serde(default)]
+    lengths: BoneLengths,
     joints: Vec<EntryFile>,
+    // An explanation for people; kept out of the model.
+    #[serde(default, rename = "note")]
+    _note: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -585,7 +608,7 @@ impl JointMap {
                 orientation: e.orientation.clone(),
             });
         }
-        Ok(JointMap { name: file.name, description: file.description, rig: file.rig, entries })
+        Ok(JointMap { name: file.name, description: file.description, rig: file.rig, entries, lengths: file.lengths })
     }
 
     /// The map for the 43-joint CMU "Daz" BVH release (`assets/maps/cmu_daz.json`).

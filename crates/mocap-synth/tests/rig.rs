@@ -6,7 +6,7 @@ use mocap_core::{Motion, Skeleton};
 use mocap_formats::{ReadOptions, read_skeletal};
 use mocap_synth::markerset::{CalibrationOptions, Influence, Marker, MarkerSet, calibrate, evaluate};
 use mocap_synth::retarget::{mirror, retarget};
-use mocap_synth::rig::{BodyPart, END_SITE, JointMap, Rig};
+use mocap_synth::rig::{BodyPart, BoneLengths, END_SITE, JointMap, Rig};
 use mocap_testdata::shared;
 
 #[path = "support/hdm05.rs"]
@@ -111,13 +111,63 @@ fn body24_has_the_issue_joints_in_order() {
 fn retarget_keeps_cmu_daz_joints_within_a_millimetre() {
     for take in ["02_01", "05_02", "13_01"] {
         let Some((s, m)) = daz(take) else { return };
-        let (worst, turned) = check_retarget(&s, &m, &JointMap::cmu_daz());
+        // Positions are exact on the source's own lengths; the shipped map trades them for the rig's.
+        let map = JointMap { lengths: BoneLengths::Source, ..JointMap::cmu_daz() };
+        let (worst, turned) = check_retarget(&s, &m, &map);
         eprintln!(
             "cmu_daz {take}: {} frames, largest joint position error {:.4} mm, orientation change {turned:.3}°",
             m.frame_count(),
             worst * 1e3
         );
     }
+}
+
+#[test]
+fn rig_lengths_keep_the_source_motion_on_the_template_proportions() {
+    let Some((s, m)) = daz("05_02") else { return };
+    let rig = Rig::body24();
+    let daz = JointMap::cmu_daz();
+    assert_eq!(daz.lengths, BoneLengths::Rig);
+    let (own, own_motion) = retarget(&s, &m, &JointMap { lengths: BoneLengths::Source, ..daz.clone() }, &rig).unwrap();
+    let (fixed, motion) = retarget(&s, &m, &daz, &rig).unwrap();
+    let template = rig.skeleton();
+    let bone = |k: &Skeleton, name: &str| k.joints[k.index(name).unwrap()].offset.length();
+    // Daz's shin is longer than its thigh; the template's, as people's, about as long.
+    let shin_to_thigh = |k: &Skeleton| bone(k, "left_ankle") / bone(k, "left_knee");
+    assert!(shin_to_thigh(&own) > 1.2, "Daz shin/thigh {}", shin_to_thigh(&own));
+    assert!((shin_to_thigh(&fixed) - shin_to_thigh(&template)).abs() < 1e-4);
+    // Every bone the template's times one size, in the source's direction.
+    let size = bone(&fixed, "left_knee") / bone(&template, "left_knee");
+    for ((f, o), t) in fixed.joints.iter().zip(&own.joints).zip(&template.joints).skip(1) {
+        assert!((f.offset.length() - t.offset.length() * size).abs() < 1e-5, "{}", f.name);
+        assert!(f.offset.cross(o.offset).length() < 1e-5 * o.offset.length().max(1e-3), "{} turned", f.name);
+    }
+    // The same world rotations, frame by frame, and the feet near the floor where the source's
+    // were (the root moves with the legs' length), within the few centimetres that the new
+    // thigh-to-shin and foot ratios lift or sink them in a bent pose.
+    let lowest = |k: &Skeleton, mo: &Motion, f: usize| {
+        mo.world_transforms(k, f).iter().map(|t| t.1.z).fold(f32::INFINITY, f32::min)
+    };
+    let (mut turned, mut floor) = (0.0f32, Vec::new());
+    for f in (0..m.frame_count()).step_by(7) {
+        let (a, b) = (own_motion.world_transforms(&own, f), motion.world_transforms(&fixed, f));
+        for (x, y) in a.iter().zip(&b) {
+            // 2 asin |xyz| of the difference: exact near zero, where acos of a dot is not.
+            let d = x.0.inverse() * y.0;
+            turned = turned.max(2.0 * d.xyz().length().min(1.0).asin().to_degrees());
+        }
+        floor.push((lowest(&fixed, &motion, f) - lowest(&own, &own_motion, f) * size).abs());
+    }
+    floor.sort_by(f32::total_cmp);
+    let (median, worst) = (floor[floor.len() / 2], floor[floor.len() - 1]);
+    eprintln!(
+        "cmu_daz 05_02 on rig lengths: size {size:.3}, rotations within {turned:.4}°, lowest joint off the \
+         source's by {:.1} mm (median) and {:.1} mm (worst)",
+        median * 1e3,
+        worst * 1e3
+    );
+    assert!(turned < 0.01, "rotations changed by {turned}°");
+    assert!(median < 0.03 && worst < 0.05, "the feet moved off the source's floor: {median} m median, {worst} m worst");
 }
 
 #[test]
