@@ -501,7 +501,7 @@ impl Residuals {
 }
 
 /// Runs of frame ranges, at most eight shown: `3, 10-12, and 4 more runs`.
-fn listed(runs: &[(usize, usize)]) -> String {
+pub(crate) fn listed(runs: &[(usize, usize)]) -> String {
     const SHOWN: usize = 8;
     let mut listed: Vec<String> =
         runs.iter().take(SHOWN).map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") }).collect();
@@ -513,8 +513,13 @@ fn listed(runs: &[(usize, usize)]) -> String {
 
 /// Runs (first and last index) of the frames where `flags` is true.
 fn runs_where(flags: impl Iterator<Item = bool>) -> Vec<(usize, usize)> {
+    runs_of(flags.enumerate().filter(|&(_, flag)| flag).map(|(f, _)| f))
+}
+
+/// Runs (first and last) of ascending frame numbers.
+pub(crate) fn runs_of(frames: impl IntoIterator<Item = usize>) -> Vec<(usize, usize)> {
     let mut runs: Vec<(usize, usize)> = Vec::new();
-    for (f, _) in flags.enumerate().filter(|&(_, flag)| flag) {
+    for f in frames {
         match runs.last_mut() {
             Some(run) if run.1 + 1 == f => run.1 = f,
             _ => runs.push((f, f)),

@@ -25,7 +25,7 @@ point a ghost or a shift put near an absent marker's place meets the same tests,
 it is then as right as the solve's place for that marker.
 */
 
-use crate::capture::FAR_RESIDUAL;
+use crate::capture::{FAR_RESIDUAL, listed, runs_of};
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, skin};
 use std::collections::BTreeMap;
@@ -71,15 +71,13 @@ impl Relabel {
 
     /// One sentence for the user.
     pub fn summary(&self) -> String {
-        let runs: Vec<String> =
-            self.frames.iter().map(|&(a, b)| if a == b { a.to_string() } else { format!("{a}-{b}") }).collect();
         let solved = if self.solved_again { ", and solved again" } else { "" };
         format!(
             "{}'s point was {}'s in {} frame(s) (from 0: {}): relabelled{solved}",
             self.label,
             self.marker,
             self.frame_count(),
-            runs.join(", "),
+            listed(&self.frames),
         )
     }
 }
@@ -136,7 +134,7 @@ pub fn find_relabels(
             label: take.labels[from].clone(),
             marker: names[matched.iter().find(|&&(_, c)| c == to).expect("a matched column").0].clone(),
             columns: (from, to),
-            frames: runs(&frames),
+            frames: runs_of(frames),
             solved_again: false,
         })
         .collect()
@@ -199,18 +197,6 @@ impl Moves {
         }
         take.valid[f * n + c].then(|| take.positions[f * n + c])
     }
-}
-
-/// Sorted frame numbers as inclusive runs.
-fn runs(frames: &[usize]) -> Vec<(usize, usize)> {
-    let mut out: Vec<(usize, usize)> = Vec::new();
-    for &f in frames {
-        match out.last_mut() {
-            Some((_, end)) if *end + 1 == f => *end = f,
-            _ => out.push((f, f)),
-        }
-    }
-    out
 }
 
 #[cfg(test)]
