@@ -4,6 +4,7 @@
 
 use mocap_formats::{ReadOptions, read_markers};
 use mocap_solver::capture::{FLAG_RESIDUAL, Model, SolveOptions, SolverKind};
+use mocap_solver::refine::Refinement;
 use mocap_solver::suit::choose_suit;
 use mocap_synth::markerset::MarkerSet;
 use std::path::{Path, PathBuf};
@@ -54,21 +55,22 @@ fn a_suit_given_only_by_segments_solves_the_production_take() {
     assert_eq!(solved.suit.name, "my-production-suit");
     assert!(solved.suit.forced && solved.suit.matched == 53, "{}", solved.suit.summary());
     // From frame 975 the label RTOE sits on the right inner-wrist marker (RIWR is gone
-    // there): given back to RIWR (measured: 111 of those 126 frames; in the others it is
-    // not within 3 cm of RIWR's solved place). Then 0.5% of frames are over 30 mm (975-977,
-    // 1037, 1039: RTOE not yet relabelled, and the left wrist's LIWR); with the model before
-    // the Daz takes got the template's proportions, none. Without the relabelling, 8.8%
-    // were, each only by RTOE.
+    // there): given back to RIWR in all 115 of those frames where RTOE has a point, the
+    // first three followed along its path (the solve's RIWR was not within 3 cm there yet).
+    // Then no frame is over 30 mm: without following, 975-977 were; without the fit of
+    // frame 519 at the model's rate (one arm marker 10 cm off), 1037 was, the capture's
+    // frame between two of the model's. Without the relabelling, 8.8% were.
     let relabels: Vec<(&str, &str)> = solved.relabels.iter().map(|r| (r.label.as_str(), r.marker.as_str())).collect();
     assert_eq!(relabels, [("Nick01:RTOE", "RIWR")]);
-    assert!(solved.relabels[0].frames.iter().all(|&(a, _)| a >= 975) && solved.relabels[0].frame_count() > 100);
+    assert_eq!(solved.relabels[0].frames.first().map(|run| run.0), Some(975));
+    assert!(solved.relabels[0].frame_count() >= 115, "{}", solved.relabels[0].summary());
     // Every marker is placed on its segment from the take: solved markers land near the
-    // captured ones (measured: median 4.5 mm, every marker's median under 12 mm).
+    // captured ones (measured: median 4.1 mm, every marker's median under 13 mm).
     let residuals = solved.residuals(&take).unwrap();
     assert!(residuals.median < 0.008, "{}", residuals.summary());
     let worst = residuals.worst_marker().unwrap();
     assert!(worst.1 < 0.02, "{}", residuals.summary());
-    assert!(residuals.share_over(FLAG_RESIDUAL) < 0.01, "{}", residuals.summary());
+    assert_eq!(residuals.share_over(FLAG_RESIDUAL), 0.0, "{}", residuals.summary());
 }
 
 #[test]
@@ -86,15 +88,19 @@ fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
         &options,
     )
     .unwrap();
-    let error = |anchor_prior: f32| {
+    let error = |refinement: fn(Refinement) -> Refinement| {
         let mut model = mocap_solver::solver::MocapSolverModel::embedded().unwrap();
-        model.card.refinement.anchor_prior = anchor_prior;
+        model.card.refinement = refinement(model.card.refinement);
         let solved = Model::MocapSolver(Box::new(model)).solve_capture(&take, &SolveOptions::default()).unwrap();
         solved.error_against(&truth.skeleton, &truth.motion).unwrap().aligned_mm
     };
-    // Measured: 14.5 mm with the network's skeleton, 11.1 anchored. (The anchors were
-    // measured on this take's Vicon solve, so this checks that they hold, not how well they
-    // carry to other takes: CMU 135_02, held out, went from 53.0 to 38.5 mm.)
-    let (free, anchored) = (error(0.0), error(mocap_solver::refine::ANATOMICAL_ANCHOR_FRAMES));
-    assert!(anchored < free - 3.0, "JPE against Vicon: {free:.1} mm free, {anchored:.1} mm anchored");
+    // Measured: 14.9 mm with the network's skeleton, 14.9 with the shipped anchors (this
+    // suit is where the network thinks: within their slack, they do nothing), 11.5 held at
+    // the anchors. (The anchors were measured on this take's Vicon solve, so this checks
+    // that they hold, not how well they carry to other takes: CMU 135_02, held out, went
+    // from 51.7 to 43.5 mm with the shipped anchors and 38.8 held.)
+    let free = error(|r| Refinement { anchor_prior: 0.0, ..r });
+    let (shipped, held) = (error(|r| r), error(Refinement::held_at_anchors));
+    assert!((shipped - free).abs() < 0.5, "JPE against Vicon: {free:.1} mm free, {shipped:.1} mm shipped");
+    assert!(held < free - 2.5, "JPE against Vicon: {free:.1} mm free, {held:.1} mm held at the anchors");
 }

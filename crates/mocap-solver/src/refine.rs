@@ -78,10 +78,21 @@ pub struct Refinement {
     #[serde(default = "Refinement::default_pose_prior")]
     pub pose_prior: f32,
     /// How many frames' worth the calibration holds each [`Anchor`] marker where the suit's
-    /// anatomy puts it from its joints (0: not at all, the shipped default; see
-    /// [`ANATOMICAL_ANCHOR_FRAMES`]).
+    /// anatomy puts it from its joints (0: not at all; see [`ANATOMICAL_ANCHOR_FRAMES`]).
     #[serde(default)]
     pub anchor_prior: f32,
+    /// How far (metres) an anchored marker may sit from its anchor's place before it is
+    /// held: a suit moves its markers that much from the set's places (the synthetic suits'
+    /// [`reach`](mocap_synth::generate::SuitVariation::reach)), and the networks see where.
+    /// Beyond it the network's body is out of its depth (135_02's knee 7 cm in front of its
+    /// marker) and the marker is pulled back to that distance. 0: held at the place.
+    #[serde(default)]
+    pub anchor_slack: f32,
+    /// Hold torso markers from where the limbs start too
+    /// ([`mocap_synth::markerset::MarkerAnchor::limb_root`]): joints nearer a Vicon
+    /// solve's, farther from the training bodies'.
+    #[serde(default)]
+    pub anchor_limb_roots: bool,
 }
 
 impl Refinement {
@@ -98,7 +109,16 @@ impl Refinement {
         calibration_frames: 0,
         pose_prior: 0.0,
         anchor_prior: 0.0,
+        anchor_slack: 0.0,
+        anchor_limb_roots: false,
     };
+
+    /// The calibration `mocap solve --anatomical-calibration` asks for: every anchor
+    /// held at its place, with no slack, torso markers from the limbs' roots too. Joints
+    /// nearer a Vicon solve's on real takes, farther from the synthetic bodies'.
+    pub fn held_at_anchors(self) -> Refinement {
+        Refinement { anchor_prior: ANATOMICAL_ANCHOR_FRAMES, anchor_slack: 0.0, anchor_limb_roots: true, ..self }
+    }
 
     fn default_calibration_prior() -> f32 {
         Refinement::default().calibration_prior
@@ -134,7 +154,9 @@ impl Default for Refinement {
             polish_iterations: 1,
             calibration_frames: 1000,
             pose_prior: 1e-5,
-            anchor_prior: 0.0,
+            anchor_prior: ANATOMICAL_ANCHOR_FRAMES,
+            anchor_slack: mocap_synth::generate::SuitVariation::default().reach(),
+            anchor_limb_roots: false,
         }
     }
 }
@@ -149,15 +171,31 @@ pub struct Anchor {
     pub marker: usize,
     /// The joint: the one the marker moves with, or a child of it.
     pub joint: usize,
-    /// The marker from the joint, in the frame of the joint the marker moves with, metres.
+    /// The marker from the joint, in the frame of the joint the marker moves with, metres,
+    /// on the body the suit was measured on.
     pub offset: Vec3,
+    /// The bone whose length the part of `offset` along it grows with (a joint and its rest
+    /// offset on the measured body), as the synthetic suits grow it: a knee marker a thigh's
+    /// length below the hip on every body, not HDM05's 377 mm. `None`: held as measured.
+    pub scaled_by: Option<(usize, Vec3)>,
 }
 
-/// The [`Refinement::anchor_prior`] of an anatomical calibration (`mocap solve
-/// --anatomical-calibration`): ten frames' worth, a hundredth of a take's calibration
-/// sample, so a take's own markers still move what they see; neither the validation split's
-/// best weight (0) nor HDM05's (300). CMU 135_02 had been seen at 3, 30 and 300 when it was
-/// fixed; measured in `bench/runs/2026-12-24-anatomy.md`.
+impl Anchor {
+    /// Where the marker is held from the joint on a body whose rest offsets are `offsets`.
+    fn target(&self, offsets: &[Vec3]) -> Vec3 {
+        let Some((bone, measured)) = self.scaled_by else { return self.offset };
+        let (Some(d), length) = (measured.try_normalize(), measured.length()) else { return self.offset };
+        let along = self.offset.dot(d);
+        self.offset + d * (along * (offsets[bone].length() / length - 1.0))
+    }
+}
+
+/// The [`Refinement::anchor_prior`] of the shipped recipe and of `mocap solve
+/// --anatomical-calibration`: ten frames' worth, a hundredth of a take's calibration
+/// sample, so a take's own markers still move what they see. Held at the anchors' places
+/// it was neither the validation split's best weight (0) nor HDM05's (300); with the slack
+/// the validation split is the same at 10 and 30 (`bench/runs/2026-12-24-anatomy.md`,
+/// `2026-12-24-anchor-slack.md`).
 pub const ANATOMICAL_ANCHOR_FRAMES: f32 = 10.0;
 
 /// A marker's main influence (the heaviest) and its index: the joint it moves with.
@@ -553,7 +591,8 @@ pub fn calibrate_body(
         }
     }
     if settings.anchor_prior > 0.0 {
-        add_anchors(&mut n, &mut v, body, &first_influence, anchors, f64::from(settings.anchor_prior));
+        let (weight, slack) = (f64::from(settings.anchor_prior), f64::from(settings.anchor_slack));
+        add_anchors(&mut n, &mut v, body, &first_influence, anchors, weight, slack);
     }
     let Some(cholesky) = n.cholesky() else { return (body.offsets.to_vec(), body.configuration.to_vec()) };
     let solved = cholesky.solve(&v);
@@ -569,8 +608,8 @@ pub fn calibrate_body(
     (offsets, configuration)
 }
 
-/// Pulls each anchored marker's place from its joint towards the anchor's, `weight` frames'
-/// worth. A marker moving with the joint's parent (an ankle marker on the shank) is
+/// Pulls each anchored marker's place from its joint to within `slack` of the anchor's,
+/// `weight` frames' worth. A marker moving with the joint's parent (an ankle marker on the shank) is
 /// measured from the joint's offset; one moving with the joint itself, from the joint. An
 /// anchor whose marker the take's configuration moves with another joint is left out.
 fn add_anchors(
@@ -580,6 +619,7 @@ fn add_anchors(
     first_influence: &[usize],
     anchors: &[Anchor],
     weight: f64,
+    slack: f64,
 ) {
     for anchor in anchors {
         let influences = &body.configuration[anchor.marker];
@@ -593,7 +633,21 @@ fn add_anchors(
         } else {
             continue;
         };
-        let target = anchor.offset.as_dvec3();
+        let target = anchor.target(body.offsets).as_dvec3();
+        // Within the slack the marker is free; beyond, pulled back to the slack's edge (the
+        // nearest place it may be, from this round's body).
+        let current: DVec3 = terms
+            .iter()
+            .map(|&(b, sign)| {
+                let value = if b < body.parents.len() { body.offsets[b] } else { influences[s].offset };
+                value.as_dvec3() * sign
+            })
+            .sum();
+        let off = current - target;
+        if off.length() <= slack {
+            continue;
+        }
+        let target = target + off * (slack / off.length());
         for &(a, sa) in &terms {
             for r in 0..3 {
                 v[3 * a + r] += weight * sa * target[r];
@@ -945,10 +999,10 @@ mod tests {
         let (root, valid) = (vec![Vec3::Z; frames], vec![true; markers.len()]);
         let (wrong_offsets, wrong_configuration) = wrong_body(&offsets, &configuration);
         // Marker 6 moves with joint 2, 5 cm out from it.
-        let anchors = [Anchor { marker: 6, joint: 2, offset: configuration[6][0].offset }];
+        let anchors = [Anchor { marker: 6, joint: 2, offset: configuration[6][0].offset, scaled_by: None }];
         // As the take fit's rounds do: each calibration pulled towards the last one's body.
-        let calibrated = |anchor_prior: f32| {
-            let settings = Refinement { calibration_cutoff: 0.1, anchor_prior, ..Refinement::default() };
+        let calibrated = |anchor_prior: f32, anchor_slack: f32| {
+            let settings = Refinement { calibration_cutoff: 0.1, anchor_prior, anchor_slack, ..Refinement::default() };
             let (mut o, mut c) = (wrong_offsets.clone(), wrong_configuration.clone());
             for _ in 0..settings.calibration_rounds {
                 let body = Body { parents: &parents, offsets: &o, configuration: &c, pose_prior: None };
@@ -956,12 +1010,24 @@ mod tests {
             }
             o[2]
         };
-        let (free, anchored) = (calibrated(0.0), calibrated(ANATOMICAL_ANCHOR_FRAMES));
+        let (free, anchored) = (calibrated(0.0, 0.0), calibrated(ANATOMICAL_ANCHOR_FRAMES, 0.0));
         assert!(free.distance(offsets[2]) > 0.01, "without the anchor the joint stays off: {free:?}");
         // Ten frames' worth against the pull of four blocks towards the last round's body:
         // more than half the way in a take fit's twelve rounds.
         let (before, after) = (free.distance(offsets[2]), anchored.distance(offsets[2]));
         assert!(after < 0.5 * before, "the anchor moves it there: {before} m off free, {after} m anchored");
+        // With slack the joint is pulled towards the slack's edge, never inside it.
+        let slack = 0.5 * before;
+        let loose = calibrated(ANATOMICAL_ANCHOR_FRAMES, slack).distance(offsets[2]);
+        assert!(
+            loose < before - 0.1 * slack && loose > 0.95 * slack,
+            "{before} m off free, {loose} m with {slack} m slack"
+        );
+        assert_eq!(
+            calibrated(ANATOMICAL_ANCHOR_FRAMES, 2.0 * before),
+            free,
+            "within the slack the anchor does nothing"
+        );
     }
 
     #[test]

@@ -15,9 +15,10 @@ a point is taken for another marker when
 - no other solved marker is within [`SWAP_MARGIN`] times that distance (the point is
   unambiguous).
 
-[`find_relabels`] lists such points as runs of frames per label and marker; residuals and
-clean markers count them as the markers they are ([`relabelled`]), and the front ends say what
-was moved. A label held for [`RESOLVE_SECONDS`] or more in one run pulls the fit: the take is
+[`find_relabels`] lists such points as runs of frames per label and marker, followed along
+the point's path into the frames beside where the solve's place for the marker was not near
+enough yet ([`CARRY_SPEED`]); residuals and clean markers count them as the markers they are
+([`relabelled`]), and the front ends say what was moved. A label held for [`RESOLVE_SECONDS`] or more in one run pulls the fit: the take is
 then solved again with the points moved. Shorter ones the network already rides over (it was
 trained on label swaps of 0.05 s and more, Holden's, and a swap whose partner is occluded
 leaves just such a point), and a second solve doubles the time. A
@@ -28,7 +29,7 @@ it is then as right as the solve's place for that marker.
 use crate::capture::{FAR_RESIDUAL, listed, runs_of};
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, skin};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// The largest distance, metres, of a point from the solved place of the marker it is taken
 /// for: the solve's own error on a well-seen limb, with room to spare.
@@ -37,6 +38,11 @@ pub const SWAP_NEAR: f32 = 0.03;
 /// How much nearer the point must be to that marker's solved place than to any other
 /// solved marker's.
 pub const SWAP_MARGIN: f32 = 2.0;
+
+/// The fastest a relabelled point may move from one frame to the next, metres a second, to
+/// be followed into the frames beside ([`find_relabels`]): a hand's swing, not a label's
+/// jump to another marker.
+pub const CARRY_SPEED: f32 = 5.0;
 
 /// The shortest run of one relabelling, seconds, that has the take solved again.
 pub const RESOLVE_SECONDS: f64 = 0.1;
@@ -128,6 +134,7 @@ pub fn find_relabels(
             }
         }
     }
+    carry_along_trajectories(&mut found, take, &matched, skeleton, motion, configuration);
     found
         .into_iter()
         .map(|((from, to), frames)| Relabel {
@@ -138,6 +145,57 @@ pub fn find_relabels(
             solved_again: false,
         })
         .collect()
+}
+
+/// Carries each relabelling from its frames into the frames beside them where the label's
+/// point goes on along the same path ([`CARRY_SPEED`]), the marker it is stays lost and the
+/// point stays over [`FAR_RESIDUAL`] from its label's solved place. There the solve's place for
+/// the marker may not yet be within [`SWAP_NEAR`] (nimble's frames 975-977, the hand's other
+/// marker gone too), but the point is the one taken for it a frame later.
+fn carry_along_trajectories(
+    found: &mut BTreeMap<(usize, usize), Vec<usize>>,
+    take: &MarkerTake,
+    matched: &[(usize, usize)],
+    skeleton: &Skeleton,
+    motion: &Motion,
+    configuration: &[Vec<Influence>],
+) {
+    let (n, frames) = (take.labels.len(), take.frames.min(motion.frame_count()));
+    let step = CARRY_SPEED / take.frame_rate.max(1.0) as f32;
+    // Frames and columns a relabelling already uses (plain loops, as in `Moves::new`).
+    let mut busy: BTreeSet<(usize, usize)> = BTreeSet::new();
+    for (&(from, to), fs) in found.iter() {
+        for &f in fs {
+            busy.extend([(f, from), (f, to)]);
+        }
+    }
+    for (&(from, to), run_frames) in found.iter_mut() {
+        let Some(own) = matched.iter().find(|&&(_, c)| c == from).map(|&(m, _)| m) else { continue };
+        let point = |f: usize| take.positions[f * n + from];
+        let carries = |g: usize, beside: usize, busy: &BTreeSet<(usize, usize)>| {
+            take.valid[g * n + from]
+                && !take.valid[g * n + to]
+                && !busy.contains(&(g, from))
+                && !busy.contains(&(g, to))
+                && point(g).distance(point(beside)) <= step
+                && point(g).distance(skin(&configuration[own], &motion.world_transforms(skeleton, g))) > FAR_RESIDUAL
+        };
+        let mut all: BTreeSet<usize> = run_frames.iter().copied().collect();
+        for f in run_frames.iter().copied() {
+            let (mut before, mut after) = (f, f);
+            while before > 0 && !all.contains(&(before - 1)) && carries(before - 1, before, &busy) {
+                before -= 1;
+                all.insert(before);
+                busy.extend([(before, from), (before, to)]);
+            }
+            while after + 1 < frames && !all.contains(&(after + 1)) && carries(after + 1, after, &busy) {
+                after += 1;
+                all.insert(after);
+                busy.extend([(after, from), (after, to)]);
+            }
+        }
+        *run_frames = all.into_iter().collect();
+    }
 }
 
 /// `take` with every relabelled point moved to its marker's column (its residual and
@@ -287,5 +345,26 @@ mod tests {
         take.valid[2] = false;
         take.positions[0] = Vec3::new(0.51, 0.0, 0.0);
         assert!(find_relabels(&take, &columns, &names, &skeleton, &motion, &close).is_empty());
+    }
+
+    #[test]
+    fn a_relabelling_follows_its_point_into_the_frames_where_the_solve_was_not_near_yet() {
+        let (skeleton, motion, configuration, names) = solve();
+        let columns: Vec<Option<usize>> = (0..4).map(Some).collect();
+        let relabelled_frames = |first: Vec3| {
+            let mut take = capture();
+            // Frames 3-6: B lost, A's label on B's point, which in frame 3 is 4.5 cm from B's
+            // solved place (beyond SWAP_NEAR), 2 cm from where it is a frame later.
+            for (f, x) in [(3, 0.0), (4, 0.525), (5, 0.51), (6, 0.51)] {
+                take.valid[f * 4 + 1] = false;
+                take.positions[f * 4] = if f == 3 { first } else { Vec3::new(x, 0.0, 0.0) };
+            }
+            let found = find_relabels(&take, &columns, &names, &skeleton, &motion, &configuration);
+            found.iter().map(|r| r.frames.clone()).collect::<Vec<_>>()
+        };
+        // 2 m/s along the path: followed back into frame 3.
+        assert_eq!(relabelled_frames(Vec3::new(0.545, 0.0, 0.0)), [vec![(3, 6)]]);
+        // 11 cm away a frame before (11 m/s): another point, left to its label.
+        assert_eq!(relabelled_frames(Vec3::new(0.6, 0.08, 0.0)), [vec![(4, 6)]]);
     }
 }

@@ -179,6 +179,14 @@ pub struct SuitVariation {
     pub set_radius: f32,
 }
 
+impl SuitVariation {
+    /// How far a suit can move a marker from the set's place: the longest displacement
+    /// along the skin and the largest marker's extra radius (metres).
+    pub fn reach(&self) -> f32 {
+        self.offset[1] + (self.radius[1] - self.set_radius).max(0.0)
+    }
+}
+
 /// Shares of subjects and motions in each split; non-negative, summing to 1.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -260,6 +260,15 @@ pub struct MarkerAnchor {
     pub joint: usize,
     /// The marker from the joint, in the frame of the joint the marker moves with, metres.
     pub offset: Vec3,
+    /// The bone that `offset`'s part along it grows with, as synthetic suits scale it: the
+    /// only child of the joint the marker moves with (rig index) and its rest offset on the
+    /// skeleton the set was measured on. `None` where that joint has several children.
+    pub scaled_by: Option<(usize, Vec3)>,
+    /// A torso marker held from where a limb starts (a pelvis marker from a hip, a chest
+    /// marker from a collar): there the training bodies and a Vicon solve put the joint
+    /// differently (the training skeletons' hips and collars point where their source's
+    /// did), so only a calibration that would rather agree with Vicon holds it.
+    pub limb_root: bool,
 }
 
 /// A marker and its skinning.
@@ -465,10 +474,22 @@ impl MarkerSet {
         let mut anchors = Vec::new();
         for marker in set.markers {
             let Some(home) = marker.influences.first() else { continue };
-            anchors.push(MarkerAnchor { marker: marker.name.clone(), joint: home.joint, offset: home.offset });
-            for (child, _) in joints.iter().enumerate().filter(|(_, j)| j.parent == Some(home.joint)) {
-                let bone = measured_on.joints[child].offset;
-                anchors.push(MarkerAnchor { marker: marker.name.clone(), joint: child, offset: home.offset - bone });
+            let children: Vec<usize> = (0..joints.len()).filter(|&c| joints[c].parent == Some(home.joint)).collect();
+            let scaled_by = match children[..] {
+                [only] => Some((only, measured_on.joints[only].offset)),
+                _ => None,
+            };
+            let anchor = |joint: usize, offset| MarkerAnchor {
+                marker: marker.name.clone(),
+                joint,
+                offset,
+                scaled_by,
+                limb_root: joints[home.joint].part == BodyPart::Torso
+                    && !matches!(joints[joint].part, BodyPart::Torso | BodyPart::Head),
+            };
+            anchors.push(anchor(home.joint, home.offset));
+            for &child in &children {
+                anchors.push(anchor(child, home.offset - measured_on.joints[child].offset));
             }
         }
         anchors
@@ -1050,6 +1071,16 @@ mod tests {
         assert!(
             set.markers.iter().all(|m| anchors.iter().any(|a| a.marker == m.name && a.joint == m.influences[0].joint))
         );
+        // Torso markers from where a limb starts, and only those, are limb roots.
+        let limb_root = |marker: &str, joint: &str| {
+            anchors.iter().find(|a| a.marker == marker && a.joint == rig.index(joint).unwrap()).unwrap().limb_root
+        };
+        assert!(limb_root("LFWT", "left_hip") && limb_root("CLAV", "right_collar"));
+        assert!(!limb_root("LFWT", "spine1") && !limb_root("CLAV", "neck") && !limb_root("LSHO", "left_collar"));
+        assert!(!limb_root("LKNE", "left_knee") && !limb_root("LSHO", "left_shoulder"));
+        // A thigh marker's place along the thigh grows with the thigh.
+        let thigh = anchors.iter().find(|a| a.marker == "LKNE" && a.joint == rig.index("left_hip").unwrap()).unwrap();
+        assert_eq!(thigh.scaled_by.map(|(bone, _)| bone), rig.index("left_knee"));
     }
 
     #[test]

@@ -68,11 +68,12 @@ pub struct SolveArgs {
     /// Turn off the temporal smoothing of the Holden baseline.
     #[arg(long)]
     pub no_smoothing: bool,
-    /// Calibrate the body with each marker held near where a real suit puts it from its
-    /// joints (measured on a Vicon solve), rather than where the network says: joints and
-    /// bone lengths closer to a Vicon solve on real captures (CMU 135_02: 52.5 -> 37.9 mm), worse
-    /// on the synthetic validation split, whose bodies come in every size (the held places
-    /// are one body's). MoCap-Solver, on takes in its own suit (cmu41).
+    /// Calibrate the body with each marker held where a real suit puts it from its joints
+    /// (measured on a Vicon solve), rather than only kept within 35 mm of it as by default,
+    /// the torso markers held from the hips and collars too: joints and bone lengths closer
+    /// to a Vicon solve on real captures (CMU 135_02: 43.5 -> 38.8 mm), farther from the
+    /// synthetic validation split's bodies (10.1 -> 15.4 mm), whose hips and collars sit
+    /// otherwise. MoCap-Solver, on takes in its own suit (cmu41).
     #[arg(long)]
     pub anatomical_calibration: bool,
     #[command(flatten)]
@@ -128,7 +129,7 @@ pub fn load_model(args: &SolveArgs) -> anyhow::Result<Model> {
         let Model::MocapSolver(solver) = &mut model else {
             bail!("--anatomical-calibration calibrates MoCap-Solver's body; the Holden baseline has none");
         };
-        solver.card.refinement.anchor_prior = mocap_solver::refine::ANATOMICAL_ANCHOR_FRAMES;
+        solver.card.refinement = solver.card.refinement.held_at_anchors();
     }
     Ok(model)
 }

@@ -20,7 +20,16 @@ mislabelled marker alone does not make a frame bad), and each frame is given a [
   30 mm, 0.4% now);
 - **bad by the plain mean alone**, with no sign of a lost limb (ghosts, shifted markers: a
   third of the bundled sample's frames): one fit carried in from the frame before, with
-  [`WEAK_ITERATIONS`].
+  [`WEAK_ITERATIONS`];
+- **a marker beyond the cutoff** that lifts the frame's mean over [`BAD_RATIO`] times the
+  take's median, the frame otherwise good: the same one fit. A ghost keeps its frame as it
+  was (the fit is kept only if it explains the markers better), but the fit runs at the
+  model's rate and the capture's frames between two of its frames are turned halfway
+  between them: a frame 20 mm off by one arm marker beside a good one made the capture's
+  frame between them 40 mm off (`nimble_nick_freeform_001`'s 1037, its suit given by
+  segments only). Every frame with a marker beyond the cutoff, rather than those that lift
+  the mean, cost 8% more time on the 10-minute take, for EVaRT's last 0.4% of frames over
+  30 mm.
 
 Each run of frames in trouble is solved again from these starts, each followed by the same
 fit (more iterations, a wider cutoff: [`HARD_CUTOFF_SCALE`]), and a frame keeps whichever
@@ -227,7 +236,7 @@ pub(crate) fn resolve_hard_frames(
     let trouble_of = |fits: &[Option<FrameFit>], f: usize| match fits[f].as_ref() {
         Some(s) if s.capped > threshold => Trouble::Body,
         Some(s) if !s.far.is_empty() && limb_lost(fits, markers, valid, m, f) => Trouble::Limb,
-        Some(s) if s.mean > threshold => Trouble::Mean,
+        Some(s) if s.mean > threshold || (!s.far.is_empty() && s.mean > BAD_RATIO * median) => Trouble::Mean,
         _ => Trouble::None,
     };
     let mut trouble: Vec<Trouble> = (0..frames).map(|f| trouble_of(&scores, f)).collect();
@@ -367,9 +376,9 @@ impl Run<'_> {
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Trouble {
     None,
-    /// Bad by its plain mean alone, with no sign of a lost limb (mostly ghosts or shifted
-    /// markers: a third of the bundled sample's frames): one fit carried in from the frame
-    /// before, with [`WEAK_ITERATIONS`].
+    /// Bad by its plain mean alone, or by a marker beyond the cutoff, with no sign of a
+    /// lost limb (mostly ghosts or shifted markers: a third of the bundled sample's frames):
+    /// one fit carried in from the frame before, with [`WEAK_ITERATIONS`].
     Mean,
     /// A limb lost ([`limb_lost`]), the rest fitted: the fits carried in from both sides.
     Limb,

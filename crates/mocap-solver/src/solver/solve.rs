@@ -344,7 +344,9 @@ impl MocapSolverModel {
         // at about their places, not at them (Walk1's Motion Analysis markers anchored so
         // lost every frame).
         let anchors = match &fit_on {
-            FitOn::Inputs(..) if refinement.anchor_prior > 0.0 => anchors(&card.marker_names, &card.joint_names),
+            FitOn::Inputs(..) if refinement.anchor_prior > 0.0 => {
+                anchors(&card.marker_names, &card.joint_names, refinement.anchor_limb_roots)
+            }
             _ => Vec::new(),
         };
         let (offsets, configuration) = fit_take(
@@ -364,16 +366,20 @@ impl MocapSolverModel {
     }
 }
 
-/// The anchors of the model's markers ([`Anchor`]): `cmu41`'s, as measured on a Vicon solve.
-fn anchors(model_markers: &[String], joints: &[String]) -> Vec<Anchor> {
+/// The anchors of the model's markers ([`Anchor`]): `cmu41`'s, as measured on a Vicon solve,
+/// those from where a limb starts only if `limb_roots`.
+fn anchors(model_markers: &[String], joints: &[String], limb_roots: bool) -> Vec<Anchor> {
     let rig = mocap_synth::rig::Rig::body24();
     mocap_synth::markerset::MarkerSet::cmu41_anchors()
         .into_iter()
+        .filter(|a| limb_roots || !a.limb_root)
         .filter_map(|a| {
+            let joint = |rig_joint: usize| joints.iter().position(|j| *j == rig.joints()[rig_joint].name);
             Some(Anchor {
                 marker: model_markers.iter().position(|m| *m == a.marker)?,
-                joint: joints.iter().position(|j| *j == rig.joints()[a.joint].name)?,
+                joint: joint(a.joint)?,
                 offset: a.offset,
+                scaled_by: a.scaled_by.and_then(|(bone, measured)| Some((joint(bone)?, measured))),
             })
         })
         .collect()
