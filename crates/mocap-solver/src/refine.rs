@@ -609,9 +609,10 @@ pub fn calibrate_body(
 }
 
 /// Pulls each anchored marker's place from its joint to within `slack` of the anchor's,
-/// `weight` frames' worth. A marker moving with the joint's parent (an ankle marker on the shank) is
-/// measured from the joint's offset; one moving with the joint itself, from the joint. An
-/// anchor whose marker the take's configuration moves with another joint is left out.
+/// `weight` frames' worth. A marker moving with the joint's parent (an ankle marker on the
+/// shank) is measured from the joint's offset; one moving with the joint itself, from the
+/// joint. An anchor whose marker the take's configuration moves with another joint is left
+/// out.
 fn add_anchors(
     n: &mut DMatrix<f64>,
     v: &mut DVector<f64>,
