@@ -626,24 +626,19 @@ fn add_anchors(
         let influences = &body.configuration[anchor.marker];
         let Some((s, carrier)) = main_influence(influences).map(|(s, c)| (s, c.joint)) else { continue };
         let marker_block = first_influence[anchor.marker] + s;
-        // (block, sign) pairs whose sum is the marker's place from the joint.
-        let terms: Vec<(usize, f64)> = if body.parents[anchor.joint] == Some(carrier) {
-            vec![(marker_block, 1.0), (anchor.joint, -1.0)]
+        // (block, sign) pairs whose sum is the marker's place from the joint, and that place
+        // on this round's body.
+        let marker = influences[s].offset.as_dvec3();
+        let (terms, current): (Vec<(usize, f64)>, DVec3) = if body.parents[anchor.joint] == Some(carrier) {
+            (vec![(marker_block, 1.0), (anchor.joint, -1.0)], marker - body.offsets[anchor.joint].as_dvec3())
         } else if carrier == anchor.joint {
-            vec![(marker_block, 1.0)]
+            (vec![(marker_block, 1.0)], marker)
         } else {
             continue;
         };
-        let target = anchor.target(body.offsets).as_dvec3();
         // Within the slack the marker is free; beyond, pulled back to the slack's edge (the
-        // nearest place it may be, from this round's body).
-        let current: DVec3 = terms
-            .iter()
-            .map(|&(b, sign)| {
-                let value = if b < body.parents.len() { body.offsets[b] } else { influences[s].offset };
-                value.as_dvec3() * sign
-            })
-            .sum();
+        // nearest place it may be).
+        let target = anchor.target(body.offsets).as_dvec3();
         let off = current - target;
         if off.length() <= slack {
             continue;

@@ -18,8 +18,9 @@ a point is taken for another marker when
 [`find_relabels`] lists such points as runs of frames per label and marker, followed along
 the point's path into the frames beside where the solve's place for the marker was not near
 enough yet ([`CARRY_SPEED`]); residuals and clean markers count them as the markers they are
-([`relabelled`]), and the front ends say what was moved. A label held for [`RESOLVE_SECONDS`] or more in one run pulls the fit: the take is
-then solved again with the points moved. Shorter ones the network already rides over (it was
+([`relabelled`]), and the front ends say what was moved. A label held for
+[`RESOLVE_SECONDS`] or more in one run pulls the fit: the take is then solved again with the
+points moved. Shorter ones the network already rides over (it was
 trained on label swaps of 0.05 s and more, Holden's, and a swap whose partner is occluded
 leaves just such a point), and a second solve doubles the time. A
 point a ghost or a shift put near an absent marker's place meets the same tests, and moving
