@@ -25,10 +25,10 @@ fn every_full_body_real_capture_gets_its_suit_by_its_labels() {
         ("cmu_135_02.c3d", "cmu41", 41, 41),
         ("hdm05_HDM_dg_06-03_03_120.c3d", "cmu41", 41, 41),
         ("ktk_kinematics_tennis_serve_nan.c3d", "plug-in-gait", 39, 39),
-        ("nimble_nick_freeform_001.c3d", "production53", 53, 36),
-        ("c3dorg_s00_MotionAnalysis_Walk1.c3d", "motion-analysis", 25, 22),
-        ("c3dorg_s11_evart.c3d", "motion-analysis", 22, 21),
-        ("ezc3d_Qualisys.c3d", "qualisys-anatomical", 55, 31),
+        ("nimble_nick_freeform_001.c3d", "production53", 53, 40),
+        ("c3dorg_s00_MotionAnalysis_Walk1.c3d", "motion-analysis", 25, 25),
+        ("c3dorg_s11_evart.c3d", "motion-analysis", 22, 22),
+        ("ezc3d_Qualisys.c3d", "qualisys-anatomical", 55, 40),
     ];
     for (file, suit, matched, filled) in expected {
         let take = read_markers(&dir.join(file), &ReadOptions::default()).unwrap().take;

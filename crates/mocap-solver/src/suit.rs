@@ -10,15 +10,26 @@ label is repeated, the column with the most positions wins.
 
 The shipped models were trained on one suit (`cmu41`). Another suit's marker fills a
 model input where its file says it `stands_for` that model marker (Plug-in Gait's LASI
-for cmu41's LFWT), or carries its name; the network solves from the inputs filled, and the
-per-take fit then works on every marker of the suit, each placed on its segment from the
-take itself ([`crate::refine::place_markers`]). So a suit needs no training of its own,
-only enough of the model's inputs, its reference markers among them, to start from.
+for cmu41's LFWT), or carries its name; an input still empty takes the suit's nearest
+placed marker on the same segment, within [`STAND_IN_REACH`] (a stand-in: the
+production suit's outer wrist LOWR for cmu41's LWRA, 86 mm away). The network solves from
+the inputs filled, and the per-take fit then works on every marker of the suit, each placed
+on its segment from the take itself ([`crate::refine::place_markers`]). So a suit needs no
+training of its own, only enough of the model's inputs, its reference markers among them,
+to start from.
 */
 
 use crate::inference::ModelError;
 use mocap_core::{MarkerTake, split_subject};
-use mocap_synth::markerset::MarkerSet;
+use mocap_synth::markerset::{Marker, MarkerSet};
+
+/// How far (metres) a suit marker may sit from a model marker on the same segment and
+/// still fill its input when no marker names it. The network was trained on markers
+/// shifted along the skin, and a shifted input beats an empty one: on the synthetic
+/// validation splits, stand-ins up to this far took the production suit from 13.9 to 11.1
+/// mm JPE and Qualisys's from 18.2 to 11.3; nothing changed between 0.16 and 0.25 m
+/// (`bench/runs/2026-12-24-stand-ins.md`).
+pub const STAND_IN_REACH: f32 = 0.15;
 
 /// A model needs at least this share of its inputs filled by a suit to start a solve.
 pub const MIN_INPUT_SHARE: f32 = 1.0 / 3.0;
@@ -90,9 +101,9 @@ pub fn match_suit(suit: &MarkerSet, model_markers: &[String], take: &MarkerTake,
 
 /// For each of `model_markers` (the model's inputs, in its order), the marker of `suit`
 /// that fills it: the one that says it `stands_for` it, else one named like it that stands
-/// for no other.
+/// for no other, else a stand-in ([`stand_ins`]).
 pub fn match_suit_names(suit: &MarkerSet, model_markers: &[String]) -> Vec<Option<usize>> {
-    model_markers
+    let named: Vec<Option<usize>> = model_markers
         .iter()
         .map(|name| {
             let stands =
@@ -104,7 +115,41 @@ pub fn match_suit_names(suit: &MarkerSet, model_markers: &[String]) -> Vec<Optio
                 })
             })
         })
-        .collect()
+        .collect();
+    stand_ins(suit, model_markers, named)
+}
+
+/// Fills each input of `inputs` (per model marker, the suit marker filling it) that is
+/// still empty with the suit's nearest placed marker on the model marker's segment, within
+/// [`STAND_IN_REACH`] of the model marker's place in `cmu41` (the shipped models' suit; a
+/// model marker it lacks gets none). A marker that names a model input, or stands for one,
+/// stands in for no other; the nearest pairs are taken first.
+fn stand_ins(suit: &MarkerSet, model_markers: &[String], mut inputs: Vec<Option<usize>>) -> Vec<Option<usize>> {
+    let model_suit = MarkerSet::cmu41();
+    let free = |marker: &Marker| {
+        marker.placed && marker.stands_for.is_none() && !model_markers.iter().any(|name| marker.is_called(name))
+    };
+    let mut pairs: Vec<(f32, usize, usize)> = Vec::new();
+    for (input, name) in model_markers.iter().enumerate().filter(|(i, _)| inputs[*i].is_none()) {
+        let Some(home) = model_suit.markers.iter().find(|m| m.name == *name).and_then(|m| m.influences.first()) else {
+            continue;
+        };
+        for (k, marker) in suit.markers.iter().enumerate().filter(|(k, m)| free(m) && !inputs.contains(&Some(*k))) {
+            if let Some(on_segment) = marker.influences.iter().find(|i| i.joint == home.joint) {
+                let distance = on_segment.offset.distance(home.offset);
+                if distance <= STAND_IN_REACH {
+                    pairs.push((distance, input, k));
+                }
+            }
+        }
+    }
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    for (_, input, k) in pairs {
+        if inputs[input].is_none() && !inputs.contains(&Some(k)) {
+            inputs[input] = Some(k);
+        }
+    }
+    inputs
 }
 
 /// The suit of `suits` whose markers the capture's labels name most (on a tie, the one
@@ -223,6 +268,29 @@ mod tests {
         assert_eq!(match_suit_names(&suit, &model), m.inputs);
         assert_eq!(m.filled_inputs(), 3);
         assert_eq!(m.ignored(&t.labels), vec!["X".to_string()]);
+    }
+
+    #[test]
+    fn an_empty_input_takes_the_nearest_marker_on_its_segment() {
+        let rig = Rig::body24();
+        // cmu41's LWRA sits at (0.263, -0.102, 0.034) from the left elbow, RBAC at (-0.135,
+        // 0.072, 0.216) from spine3.
+        let suit = MarkerSet::from_json(
+            r#"{"name": "s", "rig": "body24", "markers": [
+            {"name": "FAR", "part": "wrist", "influences": [{"joint": "left_elbow", "weight": 1, "offset": [0.263, 0.02, 0.034]}]},
+            {"name": "NEAR", "part": "wrist", "influences": [{"joint": "left_elbow", "weight": 1, "offset": [0.263, -0.02, 0.034]}]},
+            {"name": "BACK", "part": "torso", "influences": [{"joint": "spine3", "weight": 1, "offset": [0.1, 0.072, 0.216]}]},
+            {"name": "SAID", "stands_for": "LFWT", "part": "wrist", "influences": [{"joint": "left_elbow", "weight": 1, "offset": [0.263, -0.1, 0.034]}]},
+            {"name": "UNPLACED", "segment": "left_elbow"}]}"#,
+            &rig,
+        )
+        .unwrap();
+        let model: Vec<String> = ["LWRA", "RBAC", "LFWT", "LFRM"].iter().map(|s| s.to_string()).collect();
+        // NEAR, 82 mm from LWRA, fills it; FAR, 105 mm from LFRM (cmu41's forearm marker,
+        // on the same segment) and 122 from LWRA, fills LFRM; BACK is 235 mm from RBAC;
+        // SAID stands for LFWT only, though it sits 2 mm from LWRA; UNPLACED has no place
+        // to be near.
+        assert_eq!(match_suit_names(&suit, &model), vec![Some(1), None, Some(3), Some(0)]);
     }
 
     #[test]
