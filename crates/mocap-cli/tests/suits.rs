@@ -40,6 +40,15 @@ fn every_full_body_real_capture_gets_its_suit_by_its_labels() {
             "{file}: ranking {:?}",
             found.ranking
         );
+        // The production suit names none of cmu41's shoulder and radial wrist markers; its
+        // front shoulder and outer wrist markers, 56-87 mm from them on their segments,
+        // stand in for them.
+        if suit == "production53" {
+            let expected = [("LFSH", "LSHO"), ("LOWR", "LWRA"), ("RFSH", "RSHO"), ("ROWR", "RWRA")];
+            let expected: Vec<(String, String)> =
+                expected.iter().map(|(a, b)| (a.to_string(), b.to_string())).collect();
+            assert_eq!(found.stand_ins(solver.marker_names()), expected);
+        }
     }
 }
 

@@ -337,6 +337,9 @@ pub struct SuitChoice {
     pub matched: usize,
     /// The model's inputs a capture marker filled.
     pub inputs_filled: usize,
+    /// `(suit marker, model marker)` of the inputs filled by a stand-in: a marker near the
+    /// model's on its segment, not named for it ([`crate::suit::STAND_IN_REACH`]).
+    pub stand_ins: Vec<(String, String)>,
     /// The model's inputs.
     pub model_inputs: usize,
     /// The shipped suits and how many of each one's markers the capture has, best first
@@ -345,14 +348,15 @@ pub struct SuitChoice {
 }
 
 impl SuitChoice {
-    fn of(found: &SuitMatch, model_inputs: usize) -> SuitChoice {
+    fn of(found: &SuitMatch, model_markers: &[String]) -> SuitChoice {
         SuitChoice {
             name: found.suit.name.clone(),
             forced: found.forced,
             markers: found.suit.markers.len(),
             matched: found.matched_count(),
             inputs_filled: found.filled_inputs(),
-            model_inputs,
+            stand_ins: found.stand_ins(model_markers),
+            model_inputs: model_markers.len(),
             ranking: found.ranking.clone(),
         }
     }
@@ -364,8 +368,15 @@ impl SuitChoice {
             Some((name, n)) => format!("; next best {name} with {n}"),
             None => String::new(),
         };
+        let stand_ins = match &self.stand_ins[..] {
+            [] => String::new(),
+            pairs => {
+                let pairs: Vec<String> = pairs.iter().map(|(ours, model)| format!("{ours} for {model}")).collect();
+                format!(" ({} as stand-ins: {})", pairs.len(), pairs.join(", "))
+            }
+        };
         format!(
-            "suit {} ({}): {} of its {} markers in the capture, filling {} of the model's {} inputs{runner_up}",
+            "suit {} ({}): {} of its {} markers in the capture, filling {} of the model's {} inputs{stand_ins}{runner_up}",
             self.name,
             if self.forced { "as asked" } else { "chosen by the labels" },
             self.matched,
@@ -652,7 +663,7 @@ impl Model {
             missing: found.missing(),
             ignored: found.ignored(&take.labels),
             markers: names,
-            suit: SuitChoice::of(&found, self.marker_names().len()),
+            suit: SuitChoice::of(&found, self.marker_names()),
             columns: found.columns,
             assumed,
             relabels,

@@ -85,6 +85,22 @@ impl SuitMatch {
         (0..labels.len()).filter(|c| !self.columns.contains(&Some(*c))).map(|c| labels[c].clone()).collect()
     }
 
+    /// `(suit marker, model marker)` of each input a capture marker fills as a stand-in
+    /// ([`stand_ins`]): neither named like the model marker nor standing for it.
+    pub fn stand_ins(&self, model_markers: &[String]) -> Vec<(String, String)> {
+        self.inputs
+            .iter()
+            .zip(model_markers)
+            .filter_map(|(&input, name)| {
+                let marker = &self.suit.markers[input?];
+                self.columns[input?]?;
+                let named = marker.is_called(name)
+                    || marker.stands_for.as_deref().is_some_and(|s| s.eq_ignore_ascii_case(name));
+                (!named).then(|| (marker.name.clone(), name.clone()))
+            })
+            .collect()
+    }
+
     /// For each suit marker, the model input it fills.
     pub fn inputs_of_markers(&self) -> Vec<Option<usize>> {
         (0..self.suit.markers.len()).map(|k| self.inputs.iter().position(|&i| i == Some(k))).collect()
