@@ -206,3 +206,34 @@ impl<S: Solver + ?Sized> Solver for &S {
         (**self).inputs()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(joint: usize, x: f32) -> Vec<Influence> {
+        vec![Influence { joint, weight: 1.0, offset: Vec3::new(x, 0.0, 0.0) }]
+    }
+
+    #[test]
+    fn a_suit_marker_starts_from_the_models_place_only_on_the_same_segment() {
+        // Three suit markers fill model inputs 0, 1 and 2; a fourth fills none.
+        let suit = SuitMarkers {
+            markers: Vec::new(),
+            valid: Vec::new(),
+            inputs: vec![Some(0), Some(1), Some(2), None],
+            configuration: vec![at(5, 0.10), at(5, 0.20), at(5, 0.30), at(6, 0.40)],
+            placed: vec![true, true, false, true],
+        };
+        // The model's marker 1 rides the next joint, as cmu41's LFIN does for the
+        // production suit's LOHAND.
+        let model = [at(5, 0.11), at(6, 0.21), at(7, 0.31)];
+        let (start, placed) = suit.start(&model);
+        assert_eq!(
+            start,
+            vec![model[0].clone(), suit.configuration[1].clone(), model[2].clone(), suit.configuration[3].clone()]
+        );
+        // A marker given only by its segment takes the model's place as a placed start.
+        assert_eq!(placed, vec![true, true, true, true]);
+    }
+}
