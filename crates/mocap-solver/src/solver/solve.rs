@@ -367,9 +367,16 @@ impl MocapSolverModel {
 }
 
 /// The anchors of the model's markers ([`Anchor`]): `cmu41`'s, as measured on a Vicon solve,
-/// those from where a limb starts only if `limb_roots`.
+/// those from where a limb starts only if `limb_roots`; none for a model trained on another
+/// suit, whose markers may share `cmu41`'s names but not their places (the production suit's
+/// LSHN sits 175 mm from cmu41's).
 fn anchors(model_markers: &[String], joints: &[String], limb_roots: bool) -> Vec<Anchor> {
     let rig = mocap_synth::rig::Rig::body24();
+    let cmu41 = mocap_synth::markerset::MarkerSet::cmu41();
+    if model_markers.len() != cmu41.markers.len() || model_markers.iter().zip(&cmu41.markers).any(|(a, b)| *a != b.name)
+    {
+        return Vec::new();
+    }
     mocap_synth::markerset::MarkerSet::cmu41_anchors()
         .into_iter()
         .filter(|a| limb_roots || !a.limb_root)
@@ -458,5 +465,31 @@ impl Solver for MocapSolverModel {
 
     fn inputs(&self) -> &'static str {
         "raw markers only"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mocap_synth::markerset::MarkerSet;
+
+    #[test]
+    fn only_a_model_of_cmu41_markers_is_anchored_at_cmu41_places() {
+        let rig = mocap_synth::rig::Rig::body24();
+        let joints: Vec<String> = rig.joints().iter().map(|j| j.name.clone()).collect();
+        let cmu41: Vec<String> = MarkerSet::cmu41().markers.into_iter().map(|m| m.name).collect();
+        assert!(!anchors(&cmu41, &joints, false).is_empty());
+        // A model trained on the production suit: LSHN is one of its names, 175 mm from
+        // cmu41's LSHN.
+        let production: Vec<String> = MarkerSet::shipped()
+            .into_iter()
+            .find(|s| s.name == "production53")
+            .unwrap()
+            .markers
+            .into_iter()
+            .map(|m| m.name)
+            .collect();
+        assert!(production.contains(&"LSHN".to_string()));
+        assert!(anchors(&production, &joints, false).is_empty());
     }
 }
