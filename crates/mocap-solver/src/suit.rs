@@ -117,8 +117,14 @@ pub fn match_suit(suit: &MarkerSet, model_markers: &[String], take: &MarkerTake,
 
 /// For each of `model_markers` (the model's inputs, in its order), the marker of `suit`
 /// that fills it: the one that says it `stands_for` it, else one named like it that stands
-/// for no other, else a stand-in ([`stand_ins`]).
+/// for no other, else a stand-in ([`stand_ins`]). A suit with the model's own markers (a
+/// model trained on it) fills each input with its namesake.
 pub fn match_suit_names(suit: &MarkerSet, model_markers: &[String]) -> Vec<Option<usize>> {
+    let namesakes: Vec<Option<usize>> =
+        model_markers.iter().map(|name| suit.markers.iter().position(|m| m.name.eq_ignore_ascii_case(name))).collect();
+    if suit.markers.len() == model_markers.len() && namesakes.iter().all(Option::is_some) {
+        return namesakes;
+    }
     let named: Vec<Option<usize>> = model_markers
         .iter()
         .map(|name| {
@@ -307,6 +313,24 @@ mod tests {
         // SAID stands for LFWT only, though it sits 2 mm from LWRA; UNPLACED has no place
         // to be near.
         assert_eq!(match_suit_names(&suit, &model), vec![Some(1), None, Some(3), Some(0)]);
+    }
+
+    #[test]
+    fn a_models_own_suit_fills_each_input_with_its_namesake() {
+        let rig = Rig::body24();
+        // Trained on this suit, the model has an input LWRB of its own: LWRB fills it,
+        // though the suit says LWRB stands for cmu41's LWRA.
+        let suit = MarkerSet::from_json(
+            r#"{"name": "s", "rig": "body24", "markers": [
+            {"name": "LWRB", "stands_for": "LWRA", "segment": "left_wrist"},
+            {"name": "LWRA", "segment": "left_wrist"}]}"#,
+            &rig,
+        )
+        .unwrap();
+        let own: Vec<String> = ["LWRA", "LWRB"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(match_suit_names(&suit, &own), vec![Some(1), Some(0)]);
+        let other: Vec<String> = ["LWRA", "LWRB", "LFIN"].iter().map(|s| s.to_string()).collect();
+        assert_eq!(match_suit_names(&suit, &other), vec![Some(0), None, None]);
     }
 
     #[test]
