@@ -94,9 +94,7 @@ impl SuitMatch {
             .filter_map(|(&input, name)| {
                 let marker = &self.suit.markers[input?];
                 self.columns[input?]?;
-                let named = marker.is_called(name)
-                    || marker.stands_for.as_deref().is_some_and(|s| s.eq_ignore_ascii_case(name));
-                (!named).then(|| (marker.name.clone(), name.clone()))
+                (!names_input(marker, name)).then(|| (marker.name.clone(), name.clone()))
             })
             .collect()
     }
@@ -172,6 +170,11 @@ fn stand_ins(suit: &MarkerSet, model_markers: &[String], mut inputs: Vec<Option<
         }
     }
     inputs
+}
+
+/// Whether `marker` is named like the model marker `name` or says it stands for it.
+fn names_input(marker: &Marker, name: &str) -> bool {
+    marker.is_called(name) || marker.stands_for.as_deref().is_some_and(|s| s.eq_ignore_ascii_case(name))
 }
 
 /// The suit of `suits` whose markers the capture's labels name most (on a tie, the one
@@ -264,6 +267,16 @@ mod tests {
     use super::*;
     use mocap_synth::rig::Rig;
 
+    /// A suit on body24 from the markers' JSON.
+    fn suit(markers: &str) -> MarkerSet {
+        let json = format!(r#"{{"name": "s", "rig": "body24", "markers": [{markers}]}}"#);
+        MarkerSet::from_json(&json, &Rig::body24()).unwrap()
+    }
+
+    fn names(names: &[&str]) -> Vec<String> {
+        names.iter().map(|s| s.to_string()).collect()
+    }
+
     fn take(labels: &[&str]) -> MarkerTake {
         let mut t = MarkerTake::new(100.0, labels.iter().map(|s| s.to_string()).collect(), 2);
         t.valid.iter_mut().for_each(|v| *v = true);
@@ -272,16 +285,13 @@ mod tests {
 
     #[test]
     fn labels_match_by_name_alias_and_prefix() {
-        let rig = Rig::body24();
-        let suit = MarkerSet::from_json(
-            r#"{"name": "s", "rig": "body24", "markers": [
+        let suit = suit(
+            r#"
             {"name": "LASI", "stands_for": "LFWT", "segment": "pelvis"},
             {"name": "RBAK", "aliases": ["RBAC"], "segment": "spine3"},
-            {"name": "LFWT", "stands_for": "LBWT", "segment": "pelvis"}]}"#,
-            &rig,
-        )
-        .unwrap();
-        let model: Vec<String> = ["LFWT", "RBAC", "LBWT", "STRN"].iter().map(|s| s.to_string()).collect();
+            {"name": "LFWT", "stands_for": "LBWT", "segment": "pelvis"}"#,
+        );
+        let model = names(&["LFWT", "RBAC", "LBWT", "STRN"]);
         let t = take(&["Sub:lasi", "Skeleton_RBAC", "LFWT", "X"]);
         let m = match_suit(&suit, &model, &t, true);
         assert_eq!(m.columns, vec![Some(0), Some(1), Some(2)]);
@@ -289,25 +299,22 @@ mod tests {
         assert_eq!(m.inputs, vec![Some(0), Some(1), Some(2), None]);
         assert_eq!(match_suit_names(&suit, &model), m.inputs);
         assert_eq!(m.filled_inputs(), 3);
-        assert_eq!(m.ignored(&t.labels), vec!["X".to_string()]);
+        assert_eq!(m.ignored(&t.labels), names(&["X"]));
     }
 
     #[test]
     fn an_empty_input_takes_the_nearest_marker_on_its_segment() {
-        let rig = Rig::body24();
         // cmu41's LWRA sits at (0.263, -0.102, 0.034) from the left elbow, RBAC at (-0.135,
         // 0.072, 0.216) from spine3.
-        let suit = MarkerSet::from_json(
-            r#"{"name": "s", "rig": "body24", "markers": [
+        let suit = suit(
+            r#"
             {"name": "FAR", "part": "wrist", "influences": [{"joint": "left_elbow", "weight": 1, "offset": [0.263, 0.02, 0.034]}]},
             {"name": "NEAR", "part": "wrist", "influences": [{"joint": "left_elbow", "weight": 1, "offset": [0.263, -0.02, 0.034]}]},
             {"name": "BACK", "part": "torso", "influences": [{"joint": "spine3", "weight": 1, "offset": [0.1, 0.072, 0.216]}]},
             {"name": "SAID", "stands_for": "LFWT", "part": "wrist", "influences": [{"joint": "left_elbow", "weight": 1, "offset": [0.263, -0.1, 0.034]}]},
-            {"name": "UNPLACED", "segment": "left_elbow"}]}"#,
-            &rig,
-        )
-        .unwrap();
-        let model: Vec<String> = ["LWRA", "RBAC", "LFWT", "LFRM"].iter().map(|s| s.to_string()).collect();
+            {"name": "UNPLACED", "segment": "left_elbow"}"#,
+        );
+        let model = names(&["LWRA", "RBAC", "LFWT", "LFRM"]);
         // NEAR, 82 mm from LWRA, fills it; FAR, 105 mm from LFRM (cmu41's forearm marker,
         // on the same segment) and 122 from LWRA, fills LFRM; BACK is 235 mm from RBAC;
         // SAID stands for LFWT only, though it sits 2 mm from LWRA; UNPLACED has no place
@@ -317,30 +324,22 @@ mod tests {
 
     #[test]
     fn a_models_own_suit_fills_each_input_with_its_namesake() {
-        let rig = Rig::body24();
         // Trained on this suit, the model has an input LWRB of its own: LWRB fills it,
         // though the suit says LWRB stands for cmu41's LWRA.
-        let suit = MarkerSet::from_json(
-            r#"{"name": "s", "rig": "body24", "markers": [
+        let suit = suit(
+            r#"
             {"name": "LWRB", "stands_for": "LWRA", "segment": "left_wrist"},
-            {"name": "LWRA", "segment": "left_wrist"}]}"#,
-            &rig,
-        )
-        .unwrap();
-        let own: Vec<String> = ["LWRA", "LWRB"].iter().map(|s| s.to_string()).collect();
+            {"name": "LWRA", "segment": "left_wrist"}"#,
+        );
+        let own = names(&["LWRA", "LWRB"]);
         assert_eq!(match_suit_names(&suit, &own), vec![Some(1), Some(0)]);
-        let other: Vec<String> = ["LWRA", "LWRB", "LFIN"].iter().map(|s| s.to_string()).collect();
+        let other = names(&["LWRA", "LWRB", "LFIN"]);
         assert_eq!(match_suit_names(&suit, &other), vec![Some(0), None, None]);
     }
 
     #[test]
     fn a_repeated_label_takes_its_fuller_column() {
-        let rig = Rig::body24();
-        let suit = MarkerSet::from_json(
-            r#"{"name": "s", "rig": "body24", "markers": [{"name": "RKNE", "segment": "right_hip"}]}"#,
-            &rig,
-        )
-        .unwrap();
+        let suit = suit(r#"{"name": "RKNE", "segment": "right_hip"}"#);
         let mut t = take(&["RKNE", "RKNE"]);
         t.valid[0] = false;
         let m = match_suit(&suit, &[], &t, true);
