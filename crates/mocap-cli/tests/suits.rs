@@ -1,6 +1,7 @@
 //! The suits studios use (issue #24, items 1-3): every full-body real capture of the
-//! shared test data gets its suit chosen by its labels, and a suit described only by each
-//! label's segment solves the production-suit take.
+//! shared test data gets its suit chosen by its labels, a suit described only by each
+//! label's segment solves the production-suit take, and a suit with a shipped model of its
+//! own is solved by it.
 
 use mocap_formats::{ReadOptions, read_markers};
 use mocap_solver::capture::{FLAG_RESIDUAL, Model, SolveOptions, SolverKind};
@@ -112,4 +113,47 @@ fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
     let (shipped, held) = (error(|r| r), error(Refinement::held_at_anchors));
     assert!((shipped - free).abs() < 0.5, "JPE against Vicon: {free:.1} mm free, {shipped:.1} mm shipped");
     assert!(held < free - 2.5, "JPE against Vicon: {free:.1} mm free, {held:.1} mm held at the anchors");
+}
+
+/// The bundled sample's true motion worn in `suit`: each marker skinned at its nominal
+/// place, every frame seen, no noise.
+fn sample_in_suit(suit: &MarkerSet) -> (mocap_formats::SkeletalFile, mocap_core::MarkerTake) {
+    let path =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../formats-testdata/solve/synthetic_cmu41_martial_truth.bvh.gz");
+    let truth = mocap_formats::read_skeletal(&path, &ReadOptions::default()).unwrap();
+    let rig = mocap_synth::rig::Rig::body24();
+    let joints: Vec<usize> = rig.joints().iter().map(|j| truth.skeleton.index(&j.name).unwrap()).collect();
+    let frames = truth.motion.frame_count();
+    let labels = suit.markers.iter().map(|m| format!("Skeleton_{}", m.name)).collect();
+    let mut take = mocap_core::MarkerTake::new(truth.motion.frame_rate, labels, frames);
+    for f in 0..frames {
+        let world = truth.motion.world_transforms(&truth.skeleton, f);
+        let world: Vec<_> = joints.iter().map(|&j| world[j]).collect();
+        for (m, marker) in suit.markers.iter().enumerate() {
+            take.set_position(f, m, mocap_synth::markerset::skin(&marker.influences, &world));
+        }
+    }
+    (truth, take)
+}
+
+#[test]
+fn a_suit_with_a_model_of_its_own_is_solved_by_it() {
+    let suit = MarkerSet::shipped().into_iter().find(|s| s.name == "optitrack-baseline").unwrap();
+    let (truth, take) = sample_in_suit(&suit);
+    let jpe = |model: &Model| {
+        let solved = model.solve_capture(&take, &SolveOptions::default()).unwrap();
+        let error = solved.error_against(&truth.skeleton, &truth.motion).unwrap();
+        (solved.suit, error.jpe_mm)
+    };
+    let (chosen, own) = jpe(&Model::embedded(SolverKind::DEFAULT).unwrap());
+    assert_eq!(chosen.name, "optitrack-baseline");
+    assert!(chosen.suit_model && !chosen.forced, "{}", chosen.summary());
+    assert!(chosen.summary().contains("its own model's 41 inputs"), "{}", chosen.summary());
+    // The general model from its folder solves the suit through its inputs.
+    let folder = Path::new(env!("CARGO_MANIFEST_DIR")).join("../mocap-solver/assets/mocap_solver");
+    let (through_inputs, general) = jpe(&Model::load(&folder).unwrap());
+    assert!(!through_inputs.suit_model, "{}", through_inputs.summary());
+    // Measured: 13.1 mm by the suit's own model, 17.5 by the general one.
+    eprintln!("JPE against the truth: {own:.1} mm by the suit's model, {general:.1} mm by the general one");
+    assert!(own < general, "JPE: {own:.1} mm by the suit's own model, {general:.1} mm by the general one");
 }

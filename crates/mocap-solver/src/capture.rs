@@ -345,6 +345,9 @@ pub struct SuitChoice {
     /// The shipped suits and how many of each one's markers the capture has, best first
     /// (empty when forced).
     pub ranking: Vec<(String, usize)>,
+    /// Whether the suit's own shipped model solved it ([`crate::io::SUIT_MODELS`]), not
+    /// the general model through its inputs.
+    pub suit_model: bool,
 }
 
 impl SuitChoice {
@@ -358,6 +361,7 @@ impl SuitChoice {
             stand_ins: found.stand_ins(model_markers),
             model_inputs: model_markers.len(),
             ranking: found.ranking.clone(),
+            suit_model: false,
         }
     }
 
@@ -375,8 +379,9 @@ impl SuitChoice {
                 format!(" ({} as stand-ins: {})", pairs.len(), pairs.join(", "))
             }
         };
+        let model = if self.suit_model { "its own model's" } else { "the model's" };
         format!(
-            "suit {} ({}): {} of its {} markers in the capture, filling {} of the model's {} inputs{stand_ins}{runner_up}",
+            "suit {} ({}): {} of its {} markers in the capture, filling {} of {model} {} inputs{stand_ins}{runner_up}",
             self.name,
             if self.forced { "as asked" } else { "chosen by the labels" },
             self.matched,
@@ -632,6 +637,13 @@ impl Model {
             }
             None => choose_suit(&MarkerSet::shipped(), names, references, take)?,
         };
+        if let Some(suit_model) = self.suit_model(&found.suit)? {
+            // The suit's own model solves it as its own suit; the choice stays this one's.
+            let options = SolveOptions { suit: Some(found.suit.clone()), ..options.clone() };
+            let mut solved = suit_model.solve_capture(take, &options)?;
+            solved.suit = SuitChoice { forced: found.forced, ranking: found.ranking, suit_model: true, ..solved.suit };
+            return Ok(solved);
+        }
         // The model's own suit solves as the model was built to; any other through its inputs.
         let own =
             found.suit.markers.len() == names.len() && found.inputs.iter().enumerate().all(|(m, k)| *k == Some(m));
@@ -668,6 +680,19 @@ impl Model {
             assumed,
             relabels,
         })
+    }
+
+    /// The shipped model of `suit`'s own, where this is the embedded model and that suit
+    /// has one ([`crate::io::SUIT_MODELS`]) whose inputs are its markers.
+    fn suit_model(&self, suit: &MarkerSet) -> Result<Option<Model>, ModelError> {
+        let Model::MocapSolver(general) = self else { return Ok(None) };
+        if !general.defers_to_suit_models {
+            return Ok(None);
+        }
+        let Some(model) = MocapSolverModel::embedded_for_suit(&suit.name)? else { return Ok(None) };
+        let own = model.card.marker_names.len() == suit.markers.len()
+            && model.card.marker_names.iter().zip(&suit.markers).all(|(name, m)| *name == m.name);
+        Ok(own.then(|| Model::MocapSolver(Box::new(model))))
     }
 
     /// Solves `take` (upright, in metres) in the suit `found` (`own`: the model's own suit,

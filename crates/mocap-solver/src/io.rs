@@ -5,7 +5,8 @@ and metadata, training checkpoints, folders of training shards, and suit files.
 
 # Folders
 - MoCap-Solver: `model.json` (the [`SolverCard`]), `networks.bpk` (the four networks, f16),
-  `reliability.bpk` + `reliability.json` (F_MR).
+  `reliability.bpk` + `reliability.json` (F_MR). The binary embeds `assets/mocap_solver` and,
+  for the suits of [`SUIT_MODELS`], `assets/suit_models/<suit>`.
 - Holden baseline: `model.json` (the [`ModelCard`]), `holden.bpk` + `holden.json`,
   `reliability.bpk` + `reliability.json` when the normalisation uses R2.
 
@@ -26,8 +27,38 @@ use mocap_synth::rig::Rig;
 use mocap_synth::shard::ShardReader;
 use std::path::Path;
 
-static SOLVER_NETWORKS: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/mocap_solver/networks.bpk"));
-static SOLVER_RELIABILITY: &Aligned<[u8]> = &Aligned(*include_bytes!("../assets/mocap_solver/reliability.bpk"));
+/// A MoCap-Solver model folder compiled into the binary.
+struct EmbeddedFolder {
+    /// Where it was compiled from, below `assets/`, for messages.
+    name: &'static str,
+    card: &'static str,
+    networks: &'static Aligned<[u8]>,
+    reliability_card: &'static str,
+    reliability: &'static Aligned<[u8]>,
+}
+
+/// The folder `assets/$dir`, compiled in.
+macro_rules! embedded_folder {
+    ($dir:literal) => {
+        EmbeddedFolder {
+            name: $dir,
+            card: include_str!(concat!("../assets/", $dir, "/model.json")),
+            networks: &Aligned(*include_bytes!(concat!("../assets/", $dir, "/networks.bpk"))),
+            reliability_card: include_str!(concat!("../assets/", $dir, "/reliability.json")),
+            reliability: &Aligned(*include_bytes!(concat!("../assets/", $dir, "/reliability.bpk"))),
+        }
+    };
+}
+
+static SOLVER: EmbeddedFolder = embedded_folder!("mocap_solver");
+
+/// The shipped suits that have a model of their own, trained on synthetic takes of that
+/// suit, and the folder each model was compiled from. The embedded model hands a capture
+/// in one of them to that model: on their test splits these beat the one model with
+/// calibration absorbing the suit (`bench/runs/2026-12-25-suit-models.md`).
+pub const SUIT_MODELS: &[&str] = &["optitrack-baseline"];
+
+static SUIT_FOLDERS: &[EmbeddedFolder] = &[embedded_folder!("suit_models/optitrack-baseline")];
 
 fn half_precision() -> HalfPrecisionAdapter {
     HalfPrecisionAdapter::new().with_module("SkeletonLinear").with_module("SkeletonConv")
@@ -85,7 +116,7 @@ impl MocapSolverModel {
         let bpk = dir.join("networks.bpk");
         let nets = load_networks(&card, BurnpackStore::from_file(&bpk), &bpk, &device)?;
         let reliability = ReliabilityNet(Network::load(&dir.join("reliability"))?);
-        Ok(MocapSolverModel { card, nets, reliability, device })
+        Ok(MocapSolverModel { card, nets, reliability, device, defers_to_suit_models: false })
     }
 
     /// The model shipped inside the binary.
@@ -93,21 +124,32 @@ impl MocapSolverModel {
     /// # Errors
     /// Never for a correctly built crate.
     pub fn embedded() -> Result<MocapSolverModel, ModelError> {
-        let card =
-            parse_solver_card(include_str!("../assets/mocap_solver/model.json"), Path::new("embedded/model.json"))?;
+        Ok(MocapSolverModel { defers_to_suit_models: true, ..MocapSolverModel::from_embedded(&SOLVER)? })
+    }
+
+    /// The shipped model of the suit `name` (one of [`SUIT_MODELS`]), if it has one.
+    ///
+    /// # Errors
+    /// Never for a correctly built crate.
+    pub fn embedded_for_suit(name: &str) -> Result<Option<MocapSolverModel>, ModelError> {
+        let Some(k) = SUIT_MODELS.iter().position(|suit| *suit == name) else {
+            return Ok(None);
+        };
+        MocapSolverModel::from_embedded(&SUIT_FOLDERS[k]).map(Some)
+    }
+
+    fn from_embedded(folder: &EmbeddedFolder) -> Result<MocapSolverModel, ModelError> {
+        let dir = Path::new("embedded").join(folder.name);
+        let card = parse_solver_card(folder.card, &dir.join("model.json"))?;
         let device = Device::flex();
-        let nets = load_networks(
-            &card,
-            BurnpackStore::from_static(&SOLVER_NETWORKS.0),
-            Path::new("embedded/networks.bpk"),
-            &device,
-        )?;
+        let bpk = dir.join("networks.bpk");
+        let nets = load_networks(&card, BurnpackStore::from_static(&folder.networks.0), &bpk, &device)?;
         let reliability = ReliabilityNet(Network::from_static(
-            include_str!("../assets/mocap_solver/reliability.json"),
-            &SOLVER_RELIABILITY.0,
-            "embedded/reliability",
+            folder.reliability_card,
+            &folder.reliability.0,
+            &dir.join("reliability").to_string_lossy(),
         )?);
-        Ok(MocapSolverModel { card, nets, reliability, device })
+        Ok(MocapSolverModel { card, nets, reliability, device, defers_to_suit_models: false })
     }
 }
 
@@ -343,4 +385,42 @@ pub fn read_suit(name_or_path: &str) -> Result<MarkerSet, ModelError> {
     let json = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.to_owned(), source })?;
     MarkerSet::from_json(&json, &Rig::body24())
         .map_err(|e| ModelError::Json { path: path.to_owned(), message: format!("not a usable suit: {e}") })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_suit_model_takes_its_suits_markers_in_order() {
+        let suits = MarkerSet::shipped();
+        assert_eq!(SUIT_MODELS.len(), SUIT_FOLDERS.len());
+        for name in SUIT_MODELS {
+            let model = MocapSolverModel::embedded_for_suit(name).unwrap().expect("a shipped suit model");
+            assert!(!model.defers_to_suit_models);
+            let suit = suits.iter().find(|s| s.name == *name).unwrap_or_else(|| panic!("{name}: no shipped suit"));
+            let names: Vec<&str> = suit.markers.iter().map(|m| m.name.as_str()).collect();
+            assert_eq!(model.card.marker_names, names, "{name}");
+        }
+        assert!(MocapSolverModel::embedded_for_suit("cmu41").unwrap().is_none());
+        assert!(MocapSolverModel::embedded().unwrap().defers_to_suit_models);
+    }
+
+    /// #24: the shipped models, at most 60 MB in all (the binary, the C library and the
+    /// Blender zip carry every one).
+    #[test]
+    fn the_shipped_models_fit_their_budget() {
+        fn bytes(dir: &Path) -> u64 {
+            std::fs::read_dir(dir)
+                .unwrap()
+                .map(|entry| {
+                    let entry = entry.unwrap();
+                    let kind = entry.file_type().unwrap();
+                    if kind.is_dir() { bytes(&entry.path()) } else { entry.metadata().unwrap().len() }
+                })
+                .sum()
+        }
+        let total = bytes(&Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"));
+        assert!(total <= 60_000_000, "the shipped models take {:.1} MB", total as f64 / 1e6);
+    }
 }

@@ -29,7 +29,8 @@ pub struct EvalArgs {
     #[arg(long, value_name = "DIR")]
     pub data: PathBuf,
     /// Model folder to evaluate (`mocap train --out`, either solver); default: the shipped
-    /// MoCap-Solver, beside the shipped Holden baseline. A Holden model is evaluated twice:
+    /// MoCap-Solver (the suit's own where the data set's suit has one, as `mocap solve`
+    /// picks it), beside the shipped Holden baseline. A Holden model is evaluated twice:
     /// with each take's true marker configuration and with the training set's mean one.
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
@@ -152,7 +153,8 @@ pub fn run(args: &EvalArgs, quiet: bool) -> anyhow::Result<()> {
     match &args.model {
         Some(dir) => models.push((display_name(dir), Model::load(dir)?)),
         None => {
-            models.push(("mocap-solver (shipped)".into(), Model::MocapSolver(Box::new(MocapSolverModel::embedded()?))));
+            let (name, model) = shipped_solver(&set)?;
+            models.push((name, Model::MocapSolver(Box::new(model))));
             models.push(("holden (shipped)".into(), Model::Holden(Box::new(HoldenModel::embedded()?))));
         }
     }
@@ -290,6 +292,19 @@ fn data_suit(dir: &Path) -> anyhow::Result<MarkerSet> {
          not the model's",
         dir.display()
     )
+}
+
+/// The shipped MoCap-Solver model a capture of the data set's suit is solved with: the
+/// suit's own where it has one ([`mocap_solver::io::SUIT_MODELS`]), else the general one.
+fn shipped_solver(set: &TakeSet) -> anyhow::Result<(String, MocapSolverModel)> {
+    for suit in mocap_solver::io::SUIT_MODELS {
+        if let Some(model) = MocapSolverModel::embedded_for_suit(suit)?
+            && model.card.marker_names == set.meta.marker_names
+        {
+            return Ok((format!("mocap-solver (shipped, {suit}'s own)"), model));
+        }
+    }
+    Ok(("mocap-solver (shipped)".into(), MocapSolverModel::embedded()?))
 }
 
 fn display_name(dir: &Path) -> String {

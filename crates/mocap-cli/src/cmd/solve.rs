@@ -29,7 +29,9 @@ pub struct SolveArgs {
     #[arg(long, default_value = SolverKind::DEFAULT.name(), value_parser = parse_solver)]
     pub solver: SolverKind,
     /// Model folder (`mocap train --out`); default: the model of --solver shipped in the
-    /// binary. The folder's model.json says which solver it is.
+    /// binary (for MoCap-Solver, a suit with a shipped model of its own, such as
+    /// optitrack-baseline, is solved by that one). The folder's model.json says which
+    /// solver it is; a folder's model solves every suit itself.
     #[arg(long, value_name = "DIR")]
     pub model: Option<PathBuf>,
     /// Also write the clean markers (.c3d or .trc): the solved markers under the input's

@@ -181,4 +181,7 @@ pub struct MocapSolverModel {
     /// F_MR.
     pub reliability: ReliabilityNet,
     pub(crate) device: Device,
+    /// Whether a capture in a suit that has a shipped model of its own is handed to that
+    /// model ([`crate::io::SUIT_MODELS`]): the embedded model's way, never a folder's.
+    pub(crate) defers_to_suit_models: bool,
 }

@@ -245,7 +245,7 @@ pub fn train_mocap_solver_with(
     };
     let cpu = Device::flex();
     let nets = nets.valid().to_device(&cpu);
-    Ok((MocapSolverModel { card, nets, reliability, device: cpu }, report))
+    Ok((MocapSolverModel { card, nets, reliability, device: cpu, defers_to_suit_models: false }, report))
 }
 
 /// The four training stages in order on the autodiff `device` (where `nets` are): encoders
