@@ -35,7 +35,10 @@ def extension(bpy_module, native_dir, tmp_path_factory):
     subprocess.run(["bash", os.path.join(ROOT, "plugins", "blender", "package.sh"), str(out)], check=True,
                    env=dict(os.environ, MOCAP_NATIVE_DIR=native_dir))
     zip_path = str(out / "mocap_solver.zip")
-    assert os.path.getsize(zip_path) > 1_000_000, "the zip bundles the native library"
+    size = os.path.getsize(zip_path)
+    assert size > 1_000_000, "the zip bundles the native library"
+    # #24: the Blender zip at most 100 MB (it carries every shipped model).
+    assert size <= 100_000_000, f"the zip is {size / 1e6:.1f} MB"
     bpy.ops.wm.read_factory_settings(use_empty=True)
     t0 = time.perf_counter()
     bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True)

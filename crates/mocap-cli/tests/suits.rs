@@ -157,3 +157,21 @@ fn a_suit_with_a_model_of_its_own_is_solved_by_it() {
     eprintln!("JPE against the truth: {own:.1} mm by the suit's model, {general:.1} mm by the general one");
     assert!(own < general, "JPE: {own:.1} mm by the suit's own model, {general:.1} mm by the general one");
 }
+
+#[test]
+fn the_motion_analysis_takes_are_solved_by_their_suits_own_model() {
+    let Some(dir) = mocap_testdata::shared("testdata/c3d") else { return };
+    let model = Model::embedded(SolverKind::DEFAULT).unwrap();
+    // Measured: Walk1 median 2.3 mm, worst marker RTHI 10.4; EVaRT 2.0 and RTHI 5.5; no
+    // frame over 30 mm in either (the shared model: worst 13.7 and 8.2 mm, 0.8% of EVaRT's
+    // frames over).
+    for file in ["c3dorg_s00_MotionAnalysis_Walk1.c3d", "c3dorg_s11_evart.c3d"] {
+        let take = read_markers(&dir.join(file), &ReadOptions::default()).unwrap().take;
+        let solved = model.solve_capture(&take, &SolveOptions::default()).unwrap();
+        assert!(solved.suit.name == "motion-analysis" && solved.suit.suit_model, "{file}: {}", solved.suit.summary());
+        let residuals = solved.residuals(&take).unwrap();
+        assert!(residuals.median < 0.004, "{file}: {}", residuals.summary());
+        assert!(residuals.worst_marker().unwrap().1 < 0.012, "{file}: {}", residuals.summary());
+        assert_eq!(residuals.share_over(FLAG_RESIDUAL), 0.0, "{file}: {}", residuals.summary());
+    }
+}

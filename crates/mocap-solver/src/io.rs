@@ -56,9 +56,10 @@ static SOLVER: EmbeddedFolder = embedded_folder!("mocap_solver");
 /// suit, and the folder each model was compiled from. The embedded model hands a capture
 /// in one of them to that model: on their test splits these beat the one model with
 /// calibration absorbing the suit (`bench/runs/2026-12-25-suit-models.md`).
-pub const SUIT_MODELS: &[&str] = &["optitrack-baseline"];
+pub const SUIT_MODELS: &[&str] = &["optitrack-baseline", "motion-analysis"];
 
-static SUIT_FOLDERS: &[EmbeddedFolder] = &[embedded_folder!("suit_models/optitrack-baseline")];
+static SUIT_FOLDERS: &[EmbeddedFolder] =
+    &[embedded_folder!("suit_models/optitrack-baseline"), embedded_folder!("suit_models/motion-analysis")];
 
 fn half_precision() -> HalfPrecisionAdapter {
     HalfPrecisionAdapter::new().with_module("SkeletonLinear").with_module("SkeletonConv")
