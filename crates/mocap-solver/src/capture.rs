@@ -690,9 +690,7 @@ impl Model {
             return Ok(None);
         }
         let Some(model) = MocapSolverModel::embedded_for_suit(&suit.name)? else { return Ok(None) };
-        let own = model.card.marker_names.len() == suit.markers.len()
-            && model.card.marker_names.iter().zip(&suit.markers).all(|(name, m)| *name == m.name);
-        Ok(own.then(|| Model::MocapSolver(Box::new(model))))
+        Ok(suit.has_markers(&model.card.marker_names).then(|| Model::MocapSolver(Box::new(model))))
     }
 
     /// Solves `take` (upright, in metres) in the suit `found` (`own`: the model's own suit,

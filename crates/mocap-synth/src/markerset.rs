@@ -444,6 +444,12 @@ impl MarkerSet {
         Ok(set)
     }
 
+    /// Whether the set's markers are named `names`, in that order (a model trained on this
+    /// set has them as its inputs).
+    pub fn has_markers(&self, names: &[String]) -> bool {
+        self.markers.len() == names.len() && self.markers.iter().zip(names).all(|(m, name)| m.name == *name)
+    }
+
     /// The calibrated 41-marker CMU/HDM05 set on `body24` (`assets/markersets/cmu41.json`).
     pub fn cmu41() -> MarkerSet {
         MarkerSet::from_json(CMU41, &Rig::body24()).expect("the shipped cmu41 set is valid (tested)")

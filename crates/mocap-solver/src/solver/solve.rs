@@ -372,9 +372,7 @@ impl MocapSolverModel {
 /// LSHN sits 175 mm from cmu41's).
 fn anchors(model_markers: &[String], joints: &[String], limb_roots: bool) -> Vec<Anchor> {
     let rig = mocap_synth::rig::Rig::body24();
-    let cmu41 = mocap_synth::markerset::MarkerSet::cmu41();
-    if model_markers.len() != cmu41.markers.len() || model_markers.iter().zip(&cmu41.markers).any(|(a, b)| *a != b.name)
-    {
+    if !mocap_synth::markerset::MarkerSet::cmu41().has_markers(model_markers) {
         return Vec::new();
     }
     mocap_synth::markerset::MarkerSet::cmu41_anchors()
