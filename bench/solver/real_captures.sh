@@ -6,7 +6,8 @@
 # frame has over 100 mm from their solved places: mislabels, ghosts or a limb the solve
 # missed), and the JPE against the take's own
 # Vicon solve where ../shared has one (CMU 135_02, HDM05: ASF/AMC mapped onto body24, one
-# rigid alignment).
+# rigid alignment), with how far the markers wander in the solve's segments and the
+# truth's (a truth that does not hold its own markers bounds how closely any solve agrees).
 #
 # Usage: bench/solver/real_captures.sh [OUTDIR] [-- extra mocap solve options]
 # (needs target/release/mocap: cargo build --release -p mocap-cli; MOCAP_BIN=another build
@@ -39,13 +40,13 @@ done
 python3 - "$out" "${takes[@]}" <<'EOF'
 import json, os, re, sys
 out, takes = sys.argv[1], sys.argv[2:]
-print("| take | suit | matched | inputs filled | median (mm) | worst marker (mm) | frames > 30 mm | the same without markers > 100 mm off | JPE aligned (mm) |")
-print("|---|---|---|---|---|---|---|---|---|")
+print("| take | suit | matched | inputs filled | median (mm) | worst marker (mm) | frames > 30 mm | the same without markers > 100 mm off | JPE aligned (mm) | markers' wander in the solve / the truth (mm) |")
+print("|---|---|---|---|---|---|---|---|---|---|")
 for take in takes:
     path = os.path.join(out, take + ".json")
     if not os.path.exists(path):
         err = open(os.path.join(out, take + ".err")).read().strip().splitlines()
-        print(f"| {take} | not solved: {err[-1][:160] if err else '?'} | | | | | | | |")
+        print(f"| {take} | not solved: {err[-1][:160] if err else '?'} | | | | | | | | |")
         continue
     r = json.load(open(path))
     res = r["residual_m"]
@@ -55,8 +56,10 @@ for take in takes:
     worst = max(((v, k) for k, v in res["per_marker_median"].items() if v is not None), default=(float("nan"), "-"))
     near = res.get("per_frame_without_far_markers")
     near = "-" if near is None else f"{100 * sum(1 for v in near if v is not None and v > 0.03) / max(len(near), 1):.1f}%"
-    jpe = re.search(r"([0-9.]+) mm after one rigid alignment", open(os.path.join(out, take + ".jpe")).read())
+    stdout = open(os.path.join(out, take + ".jpe")).read()
+    jpe = re.search(r"([0-9.]+) mm after one rigid alignment", stdout)
+    wander = re.search(r"mean wander \(mm\): solve ([0-9.]+), truth ([0-9.]+)", stdout)
     print(f"| {take} | {suit['name']} | {suit['matched']}/{suit['markers']} | {suit['inputs_filled']}/{suit['model_inputs']} "
           f"| {1e3 * res['median']:.1f} | {worst[1]} {1e3 * worst[0]:.1f} | {100 * res['share_of_frames_over']:.1f}% "
-          f"| {near} | {jpe.group(1) if jpe else '-'} |")
+          f"| {near} | {jpe.group(1) if jpe else '-'} | {wander.group(1) + ' / ' + wander.group(2) if wander else '-'} |")
 EOF

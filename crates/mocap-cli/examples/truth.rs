@@ -30,7 +30,7 @@ fn main() -> anyhow::Result<()> {
     let capture = mocap_formats::read_markers(Path::new(take), &options)?.take;
     let truth = mocap_formats::read_amc(Path::new(amc), Path::new(asf), &options)?;
     let solved = model.solve_capture(&capture, &SolveOptions::default())?;
-    let e = solved.error_against(&truth.skeleton, &truth.motion)?;
+    let e = solved.error_against(&capture, &truth.skeleton, &truth.motion)?;
     let residuals = solved.residuals(&capture)?;
     println!("{}: JPE {:.1} mm aligned; {}", take, e.aligned_mm, residuals.summary());
     for ((name, mm), (_, ours, theirs)) in e.per_joint_mm.iter().skip(1).zip(&e.bone_lengths_m) {

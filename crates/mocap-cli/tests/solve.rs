@@ -152,3 +152,41 @@ fn solve_refuses_what_it_cannot_do() {
     assert!(stderr.contains("plug-in-gait") && stderr.contains("--markerset FILE"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
 }
+
+#[test]
+fn symmetric_bones_bring_each_left_bone_near_its_right_twin() {
+    let tmp = tempfile::tempdir().unwrap();
+    let raw = sample("synthetic_cmu41_martial_raw.c3d");
+    let unevenness = |extra: &[&str]| {
+        let (out, report) = (tmp.path().join("s.bvh"), tmp.path().join("r.json"));
+        let mut args = vec!["-q", "solve", raw.to_str().unwrap(), out.to_str().unwrap(), "--report"];
+        args.extend([report.to_str().unwrap()]);
+        args.extend(extra);
+        let run = mocap(&args);
+        assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+        let bone = |name: &str| v["bone_lengths_m"][name].as_f64().unwrap();
+        ["knee", "ankle", "elbow", "wrist"]
+            .iter()
+            .map(|b| (bone(&format!("left_{b}")) - bone(&format!("right_{b}"))).abs())
+            .sum::<f64>()
+    };
+    let (free, held) = (unevenness(&[]), unevenness(&["--symmetric-bones"]));
+    eprintln!(
+        "left-right difference over the long bones: {:.1} mm, {:.1} mm with --symmetric-bones",
+        1e3 * free,
+        1e3 * held
+    );
+    assert!(held < free / 2.0, "{free} m apart, {held} m with --symmetric-bones");
+
+    let run = mocap(&[
+        "solve",
+        raw.to_str().unwrap(),
+        tmp.path().join("h.bvh").to_str().unwrap(),
+        "--solver",
+        "holden",
+        "--symmetric-bones",
+    ]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && stderr.contains("the Holden baseline has none"), "{stderr}");
+}

@@ -1,7 +1,7 @@
 //! The suits studios use (issue #24, items 1-3): every full-body real capture of the
 //! shared test data gets its suit chosen by its labels, a suit described only by each
 //! label's segment solves the production-suit take, and a suit with a shipped model of its
-//! own is solved by it.
+//! own is solved by it. With them, what a real take's Vicon solve can tell of the solver's.
 
 use mocap_formats::{ReadOptions, read_markers};
 use mocap_solver::capture::{FLAG_RESIDUAL, Model, SolveOptions, SolverKind};
@@ -102,7 +102,7 @@ fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
         let mut model = mocap_solver::solver::MocapSolverModel::embedded().unwrap();
         model.card.refinement = refinement(model.card.refinement);
         let solved = Model::MocapSolver(Box::new(model)).solve_capture(&take, &SolveOptions::default()).unwrap();
-        solved.error_against(&truth.skeleton, &truth.motion).unwrap().aligned_mm
+        solved.error_against(&take, &truth.skeleton, &truth.motion).unwrap().aligned_mm
     };
     // Measured: 14.9 mm with the network's skeleton, 14.9 with the shipped anchors (this
     // suit is where the network thinks: within their slack, they do nothing), 11.5 held at
@@ -113,6 +113,30 @@ fn the_anatomical_calibration_brings_the_skeleton_closer_to_vicon() {
     let (shipped, held) = (error(|r| r), error(Refinement::held_at_anchors));
     assert!((shipped - free).abs() < 0.5, "JPE against Vicon: {free:.1} mm free, {shipped:.1} mm shipped");
     assert!(held < free - 2.5, "JPE against Vicon: {free:.1} mm free, {held:.1} mm held at the anchors");
+}
+
+#[test]
+fn a_truth_that_does_not_follow_its_markers_shows_in_how_far_they_wander_in_it() {
+    let (truth, take) = sample_in_suit(&MarkerSet::cmu41());
+    let solved = Model::embedded(SolverKind::DEFAULT).unwrap().solve_capture(&take, &SolveOptions::default()).unwrap();
+    let spread = |motion: &mocap_core::Motion| {
+        solved.error_against(&take, &truth.skeleton, motion).unwrap().marker_spread_mm.expect("markers seen")
+    };
+    let (solve, worn) = spread(&truth.motion);
+    // The same body swaying 30 mm about its markers, as a Vicon solve that does not hold
+    // them would (CMU 135_02's pelvis markers wander 22 mm in its Vicon pelvis).
+    let mut swaying = truth.motion.clone();
+    let (n, root) = (swaying.joint_count, truth.skeleton.joints.iter().position(|j| j.parent.is_none()).unwrap());
+    for f in 0..swaying.frame_count() {
+        swaying.translations[f * n + root].x += 0.03 * (f as f32 * 0.05).sin();
+    }
+    let (same_solve, swayed) = spread(&swaying);
+    eprintln!("markers' wander: solve {solve:.1} mm, the truth wearing them {worn:.1}, swaying {swayed:.1}");
+    // Measured: the solve 2.0 mm, the truth wearing them 2.3 (its markers skinned to two
+    // joints move in the first's frame), swaying 19.6.
+    assert_eq!(solve, same_solve, "the solve's figure is the solve's alone");
+    assert!(solve < 10.0 && worn < 3.0, "solve {solve:.1} mm, truth {worn:.1} mm");
+    assert!(swayed > worn + 12.0, "swaying 30 mm: {swayed:.1} mm (worn: {worn:.1})");
 }
 
 /// The bundled sample's true motion worn in `suit`: each marker skinned at its nominal
@@ -142,7 +166,7 @@ fn a_suit_with_a_model_of_its_own_is_solved_by_it() {
     let (truth, take) = sample_in_suit(&suit);
     let jpe = |model: &Model| {
         let solved = model.solve_capture(&take, &SolveOptions::default()).unwrap();
-        let error = solved.error_against(&truth.skeleton, &truth.motion).unwrap();
+        let error = solved.error_against(&take, &truth.skeleton, &truth.motion).unwrap();
         (solved.suit, error.jpe_mm)
     };
     let (chosen, own) = jpe(&Model::embedded(SolverKind::DEFAULT).unwrap());

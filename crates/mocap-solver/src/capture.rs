@@ -14,11 +14,12 @@ use crate::baseline::HoldenModel;
 use crate::inference::ModelError;
 pub use crate::interface::Solver;
 use crate::interface::SuitMarkers;
+use crate::refine::Refinement;
 use crate::registration::marker_reliability;
 use crate::relabel::{Moves, Relabel, find_relabels, relabelled};
 use crate::solver::MocapSolverModel;
 use crate::suit::{SuitMatch, check_inputs, choose_suit, match_suit};
-use glam::DVec3;
+use glam::{DQuat, DVec3};
 use mocap_core::orient::{Assumption, body_assumption};
 use mocap_core::{MarkerTake, Motion, Skeleton, Vec3};
 use mocap_synth::markerset::{Influence, MarkerSet, skin};
@@ -78,11 +79,33 @@ pub struct SolveOptions {
     /// The suit the capture wears; `None`: the shipped suit its labels fit best
     /// ([`crate::suit::choose_suit`]).
     pub suit: Option<MarkerSet>,
+    /// MoCap-Solver's per-take calibration holds each left bone near its right twin's
+    /// mirror image ([`SYMMETRIC_BONES_FRAMES`]), whichever model solves the suit.
+    pub symmetric_bones: bool,
+}
+
+/// The [`Refinement::symmetry_prior`] of [`SolveOptions::symmetric_bones`]: a hundred frames'
+/// worth, a tenth of a take's calibration sample. CMU 135_02's long bones then come within
+/// 5% of its Vicon skeleton's (the left forearm from 11% short), but each synthetic
+/// validation split's JPE rises 0.1-0.2 mm and HDM05's against Vicon 14.9 -> 15.2 mm: the
+/// training bodies are as uneven as their sources, so it is not the default
+/// (`bench/runs/2026-12-25-truth-and-twins.md`).
+pub const SYMMETRIC_BONES_FRAMES: f32 = 100.0;
+
+impl SolveOptions {
+    /// A model's per-take fit, `refinement`, as these options change it.
+    pub fn refinement(&self, refinement: Refinement) -> Refinement {
+        if self.symmetric_bones {
+            Refinement { symmetry_prior: SYMMETRIC_BONES_FRAMES, ..refinement }
+        } else {
+            refinement
+        }
+    }
 }
 
 impl Default for SolveOptions {
     fn default() -> Self {
-        SolveOptions { smoothing: true, suit: None }
+        SolveOptions { smoothing: true, suit: None, symmetric_bones: false }
     }
 }
 
@@ -251,15 +274,23 @@ impl SolvedCapture {
         warnings
     }
 
-    /// The solve's joint position error against a ground-truth animation of the same take
-    /// (frame 0 on the capture's first frame): joints matched by name, an Acclaim (ASF)
-    /// skeleton first mapped onto `body24` as the training data are, the truth resampled to
-    /// the solve's rate; as is and after the one rigid transform (Horn) that best lines the
-    /// truth up with the solve over the whole take.
+    /// The solve's joint position error against a ground-truth animation of `capture`, the
+    /// take solved (frame 0 on the capture's first frame): joints matched by name, an
+    /// Acclaim (ASF) skeleton first mapped onto `body24` as the training data are, the truth
+    /// resampled to the solve's rate; as is and after the one rigid transform (Horn) that
+    /// best lines the truth up with the solve over the whole take. With it, how closely
+    /// each body carries the captured markers ([`TruthError::marker_spread_mm`]).
     ///
     /// # Errors
-    /// If the truth's joints neither match nor map onto the solve's, or nothing is shared.
-    pub fn error_against(&self, truth_skeleton: &Skeleton, truth_motion: &Motion) -> Result<TruthError, ModelError> {
+    /// If the truth's joints neither match nor map onto the solve's, or nothing is shared;
+    /// if `capture` is not the take solved.
+    pub fn error_against(
+        &self,
+        capture: &MarkerTake,
+        truth_skeleton: &Skeleton,
+        truth_motion: &Motion,
+    ) -> Result<TruthError, ModelError> {
+        let capture = &*self.as_solved(capture)?;
         let known = self.skeleton.joints.iter().filter(|j| truth_skeleton.index(&j.name).is_some()).count();
         let (truth_skeleton, truth_motion) = if 2 * known < self.skeleton.joints.len() {
             retarget(truth_skeleton, truth_motion, &JointMap::acclaim(), &Rig::body24()).map_err(|e| {
@@ -285,13 +316,16 @@ impl SolvedCapture {
             return Err(ModelError::Incompatible("no joints or frames in common with the solve".into()));
         }
         let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        let (mut our_frames, mut their_frames) = (Vec::with_capacity(frames), Vec::with_capacity(frames));
         for f in 0..frames {
-            let o = self.motion.world_positions(&self.skeleton, f);
-            let t = truth_motion.world_positions(&truth_skeleton, f);
+            let o = self.motion.world_transforms(&self.skeleton, f);
+            let t = truth_motion.world_transforms(&truth_skeleton, f);
             for &(i, k) in &pairs {
-                ours.push(o[i].as_dvec3());
-                theirs.push(t[k].as_dvec3());
+                ours.push(o[i].1.as_dvec3());
+                theirs.push(t[k].1.as_dvec3());
             }
+            our_frames.push(o);
+            their_frames.push(t);
         }
         let mean = |v: &[DVec3]| v.iter().sum::<DVec3>() / v.len() as f64;
         let (co, ct) = (mean(&ours), mean(&theirs));
@@ -320,8 +354,58 @@ impl SolvedCapture {
                 ))
             })
             .collect();
-        Ok(TruthError { jpe_mm, aligned_mm, joints: pairs.len(), frames, per_joint_mm, bone_lengths_m })
+        let truth_joint = |i: usize| pairs.iter().find(|p| p.0 == i).map(|p| p.1);
+        let solve_pose = |f: usize, i: usize| (our_frames[f][i].0.as_dquat(), our_frames[f][i].1.as_dvec3());
+        let truth_pose = |f: usize, t: usize| {
+            let (q, p) = their_frames[f][t];
+            (rotation * q.as_dquat(), rotation * (p.as_dvec3() - ct) + co)
+        };
+        let moves = Moves::new(&self.relabels);
+        let (mut solve_spread, mut truth_spread) = (Vec::new(), Vec::new());
+        for (m, column) in self.columns.iter().enumerate() {
+            let (Some(column), Some(joint)) = (*column, self.configuration[m].first().map(|i| i.joint)) else {
+                continue;
+            };
+            let Some(t) = truth_joint(joint) else { continue };
+            let (mut in_solve, mut in_truth) = (Vec::new(), Vec::new());
+            for f in 0..frames {
+                if let Some(point) = moves.point(capture, f, column) {
+                    let point = point.as_dvec3();
+                    let local = |(q, p): (DQuat, DVec3)| q.inverse() * (point - p);
+                    in_solve.push(local(solve_pose(f, joint)));
+                    in_truth.push(local(truth_pose(f, t)));
+                }
+            }
+            if in_solve.len() >= MIN_SPREAD_FRAMES {
+                solve_spread.push(spread(&in_solve));
+                truth_spread.push(spread(&in_truth));
+            }
+        }
+        let marker_spread_mm =
+            (!solve_spread.is_empty()).then(|| (1000.0 * mean_of(&solve_spread), 1000.0 * mean_of(&truth_spread)));
+        Ok(TruthError {
+            jpe_mm,
+            aligned_mm,
+            joints: pairs.len(),
+            frames,
+            per_joint_mm,
+            bone_lengths_m,
+            marker_spread_mm,
+        })
     }
+}
+
+/// Frames a marker must be captured in for its spread to count ([`TruthError::marker_spread_mm`]).
+const MIN_SPREAD_FRAMES: usize = 10;
+
+/// The mean distance of `places` from their mean.
+fn spread(places: &[DVec3]) -> f64 {
+    let centre = places.iter().sum::<DVec3>() / places.len() as f64;
+    places.iter().map(|p| p.distance(centre)).sum::<f64>() / places.len() as f64
+}
+
+fn mean_of(values: &[f64]) -> f64 {
+    values.iter().sum::<f64>() / values.len() as f64
 }
 
 /// The suit a capture was solved as ([`crate::suit`]).
@@ -408,6 +492,13 @@ pub struct TruthError {
     pub joints: usize,
     /// Frames compared.
     pub frames: usize,
+    /// How far the captured markers wander in the segments that carry them, mm, as
+    /// `(solve, truth)`: for each solved marker, its mean distance from its mean place in
+    /// the frame of the joint it is skinned to first, averaged over the markers (`None`
+    /// when none was captured in enough frames). A body that follows its markers keeps this
+    /// at skin motion, a few mm; a truth far above that does not follow the markers itself,
+    /// so no solve that does can agree with it much closer than that.
+    pub marker_spread_mm: Option<(f64, f64)>,
 }
 
 /// A frame whose mean residual is above this (metres) is one the solve did not explain.

@@ -93,6 +93,12 @@ pub struct Refinement {
     /// solve's, farther from the training bodies'.
     #[serde(default)]
     pub anchor_limb_roots: bool,
+    /// How many frames' worth the calibration holds each left bone to its right twin's
+    /// mirror image ([`MirrorPairs`]): bodies are near symmetric, and where a take's markers
+    /// settle one side's bone and leave the other's free (a wrist bar sitting low on one hand),
+    /// the free one follows its twin rather than the network's guess. 0: not at all.
+    #[serde(default)]
+    pub symmetry_prior: f32,
 }
 
 impl Refinement {
@@ -111,6 +117,7 @@ impl Refinement {
         anchor_prior: 0.0,
         anchor_slack: 0.0,
         anchor_limb_roots: false,
+        symmetry_prior: 0.0,
     };
 
     /// The calibration `mocap solve --anatomical-calibration` asks for: every anchor
@@ -157,6 +164,7 @@ impl Default for Refinement {
             anchor_prior: ANATOMICAL_ANCHOR_FRAMES,
             anchor_slack: mocap_synth::generate::SuitVariation::default().reach(),
             anchor_limb_roots: false,
+            symmetry_prior: 0.0,
         }
     }
 }
@@ -332,6 +340,7 @@ pub fn fit_take(
     valid: &[bool],
     placed: &[bool],
     anchors: &[Anchor],
+    mirrored: &MirrorPairs,
     settings: &Refinement,
 ) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
     if settings.iterations == 0 {
@@ -361,8 +370,16 @@ pub fn fit_take(
                 placed.iter_mut().for_each(|p| *p = true);
             }
             let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
-            (offsets, configuration) =
-                calibrate_body(&body, &sample_local, &sample_root, &sample_markers, &sample_valid, anchors, settings);
+            (offsets, configuration) = calibrate_body(
+                &body,
+                &sample_local,
+                &sample_root,
+                &sample_markers,
+                &sample_valid,
+                anchors,
+                mirrored,
+                settings,
+            );
         }
     }
     let body = Body { parents, offsets: &offsets, configuration: &configuration, pose_prior };
@@ -512,9 +529,13 @@ const CALIBRATION_RUN: usize = 250;
 /// each marker was seen within `settings.calibration_cutoff` of its fitted place, pulled towards the
 /// current estimate, gives both.
 ///
+/// The settings' anchors ([`Anchor`]) and twins ([`Refinement::symmetry_prior`] over
+/// `mirrored`) add their pulls to the same problem.
+///
 /// Every offset is calibrated as a free vector. The synthetic bodies keep a one-child bone
 /// along the rig's direction exactly, but holding the calibration to that direction made
 /// the validation split's joint positions worse for no better orientations.
+#[allow(clippy::too_many_arguments)]
 pub fn calibrate_body(
     body: &Body,
     local: &[Quat],
@@ -522,6 +543,7 @@ pub fn calibrate_body(
     markers: &[Vec3],
     valid: &[bool],
     anchors: &[Anchor],
+    mirrored: &MirrorPairs,
     settings: &Refinement,
 ) -> (Vec<Vec3>, Vec<Vec<Influence>>) {
     use rayon::prelude::*;
@@ -594,6 +616,9 @@ pub fn calibrate_body(
         let (weight, slack) = (f64::from(settings.anchor_prior), f64::from(settings.anchor_slack));
         add_anchors(&mut n, &mut v, body, &first_influence, anchors, weight, slack);
     }
+    if settings.symmetry_prior > 0.0 {
+        mirrored.hold(&mut n, f64::from(settings.symmetry_prior));
+    }
     let Some(cholesky) = n.cholesky() else { return (body.offsets.to_vec(), body.configuration.to_vec()) };
     let solved = cholesky.solve(&v);
     let block = |b: usize| Vec3::new(solved[3 * b] as f32, solved[3 * b + 1] as f32, solved[3 * b + 2] as f32);
@@ -606,6 +631,40 @@ pub fn calibrate_body(
         .map(|(c, &first)| c.iter().enumerate().map(|(s, i)| Influence { offset: block(first + s), ..*i }).collect())
         .collect();
     (offsets, configuration)
+}
+
+/// The skeleton's left and right twins (`left_knee`, `right_knee`), as joint index pairs.
+/// Rest offsets are world-aligned in a T-pose with the subject's left at +X, so a twin's
+/// offset mirrors the other's across `x = 0`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct MirrorPairs(Vec<(usize, usize)>);
+
+impl MirrorPairs {
+    /// The pairs of `joints` named `left_*` and `right_*`.
+    pub fn by_name(joints: &[String]) -> MirrorPairs {
+        let index = |name: &str| joints.iter().position(|j| j == name);
+        MirrorPairs(
+            joints
+                .iter()
+                .enumerate()
+                .filter_map(|(left, name)| Some((left, index(&format!("right_{}", name.strip_prefix("left_")?))?)))
+                .collect(),
+        )
+    }
+
+    /// Adds `weight * |o_left - X o_right|^2` (`X = diag(-1, 1, 1)`) for every pair to a
+    /// calibration's normal equations, whose first blocks are the joints' offsets.
+    fn hold(&self, n: &mut DMatrix<f64>, weight: f64) {
+        for &(a, b) in &self.0 {
+            for (r, mirror) in [-1.0, 1.0, 1.0].into_iter().enumerate() {
+                let (a, b) = (3 * a + r, 3 * b + r);
+                n[(a, a)] += weight;
+                n[(b, b)] += weight;
+                n[(a, b)] -= weight * mirror;
+                n[(b, a)] -= weight * mirror;
+            }
+        }
+    }
 }
 
 /// Pulls each anchored marker's place from its joint to within `slack` of the anchor's,
@@ -965,7 +1024,7 @@ mod tests {
         // cutoff (which assumes the poses were just fitted to the markers).
         let settings = Refinement { calibration_cutoff: 0.1, ..Refinement::default() };
         let (fitted_offsets, fitted_configuration) =
-            calibrate_body(&wrong, &local, &root, &markers, &valid, &[], &settings);
+            calibrate_body(&wrong, &local, &root, &markers, &valid, &[], &MirrorPairs::default(), &settings);
         // From 40 mm (bones) and 27 mm (markers) off to a few millimetres: the pull towards
         // the starting estimate keeps some of its error where the take tells little.
         for (a, b) in fitted_offsets.iter().zip(&offsets) {
@@ -976,6 +1035,56 @@ mod tests {
         };
         let (before, after) = (worst(&wrong_configuration), worst(&fitted_configuration));
         assert!(after < 8e-3 && after < before / 4.0, "markers {before} m off before, {after} m after");
+    }
+
+    #[test]
+    fn a_bone_its_markers_cannot_settle_follows_its_twin() {
+        // Two arms out from a root, the left at +X: the left forearm carries markers, the
+        // right none, so nothing but the symmetry tells the right forearm's length.
+        let joints = ["pelvis", "left_shoulder", "left_elbow", "right_shoulder", "right_elbow"].map(String::from);
+        let parents = vec![None, Some(0), Some(1), Some(0), Some(3)];
+        let offsets = vec![Vec3::ZERO, Vec3::X * 0.2, Vec3::X * 0.3, Vec3::X * -0.2, Vec3::X * -0.3];
+        let around = [Vec3::new(0.05, 0.02, 0.04), Vec3::new(0.1, -0.04, 0.0), Vec3::new(0.15, 0.0, -0.05)];
+        let configuration: Vec<Vec<Influence>> = [1, 2, 3]
+            .into_iter()
+            .flat_map(|joint| {
+                let side = if joint == 3 { -1.0 } else { 1.0 };
+                around.map(|a| vec![Influence { joint, weight: 1.0, offset: a * Vec3::new(side, 1.0, 1.0) }])
+            })
+            .collect();
+        let body = Body { parents: &parents, offsets: &offsets, configuration: &configuration, pose_prior: None };
+        let frames = 300;
+        let local: Vec<Quat> = (0..frames)
+            .flat_map(|f| {
+                let t = f as f32 * 0.37;
+                (0..5).map(move |k| {
+                    Quat::from_euler(glam::EulerRot::XYZ, (t + k as f32).sin() * 0.6, (0.7 * t).cos() * 0.4, 0.2)
+                })
+            })
+            .collect();
+        let root = vec![Vec3::Z; frames];
+        let markers: Vec<Vec3> = (0..frames)
+            .flat_map(|f| {
+                let world = body.world(&local[f * 5..(f + 1) * 5], Vec3::Z);
+                configuration.iter().map(|c| skin(c, &world)).collect::<Vec<_>>()
+            })
+            .collect();
+        let valid = vec![true; markers.len()];
+        // The right forearm starts 50 mm short.
+        let mut short = offsets.clone();
+        short[4] = Vec3::X * -0.25;
+        let start = Body { offsets: &short, ..body };
+        let mirrored = MirrorPairs::by_name(&joints);
+        assert_eq!(mirrored, MirrorPairs(vec![(1, 3), (2, 4)]));
+        let right_forearm = |symmetry_prior: f32| {
+            let settings = Refinement { symmetry_prior, ..Refinement::default() };
+            calibrate_body(&start, &local, &root, &markers, &valid, &[], &mirrored, &settings).0[4]
+        };
+        let (free, held) = (right_forearm(0.0), right_forearm(crate::capture::SYMMETRIC_BONES_FRAMES));
+        assert!(free.distance(short[4]) < 1e-3, "with nothing to tell it, it stays: {free:?}");
+        // Measured: 50 -> 18 mm from its twin's mirror image (the pull towards the starting
+        // estimate holds the rest).
+        assert!(held.distance(offsets[4]) < 0.025, "towards its twin's length: {held:?}");
     }
 
     #[test]
@@ -1002,7 +1111,16 @@ mod tests {
             let (mut o, mut c) = (wrong_offsets.clone(), wrong_configuration.clone());
             for _ in 0..settings.calibration_rounds {
                 let body = Body { parents: &parents, offsets: &o, configuration: &c, pose_prior: None };
-                (o, c) = calibrate_body(&body, &local, &root, &markers, &valid, &anchors, &settings);
+                (o, c) = calibrate_body(
+                    &body,
+                    &local,
+                    &root,
+                    &markers,
+                    &valid,
+                    &anchors,
+                    &MirrorPairs::default(),
+                    &settings,
+                );
             }
             o[2]
         };
@@ -1051,6 +1169,7 @@ mod tests {
                 &valid,
                 &[true; 9],
                 &[],
+                &MirrorPairs::default(),
                 settings,
             );
             let fitted = Body { parents: &parents, offsets: &o, configuration: &c, pose_prior: None };

@@ -78,6 +78,14 @@ pub struct SolveArgs {
     /// otherwise. MoCap-Solver, on takes in its own suit (cmu41).
     #[arg(long)]
     pub anatomical_calibration: bool,
+    /// Calibrate each left bone near its right twin's length and direction (a body is near
+    /// symmetric): where the markers settle one side and not the other (a wrist bar sitting
+    /// low on one hand), the other follows its twin. CMU 135_02's long bones come within 5%
+    /// of its Vicon skeleton's (the left forearm from 11% short); off by default, as the
+    /// synthetic validation bodies, as uneven as their sources, come out 0.1-0.2 mm worse.
+    /// MoCap-Solver, every suit.
+    #[arg(long)]
+    pub symmetric_bones: bool,
     #[command(flatten)]
     pub input_conventions: crate::InputConventions,
 }
@@ -121,7 +129,8 @@ pub fn run(args: &SolveArgs, quiet: bool) -> anyhow::Result<()> {
     solve_take(&model, input, output, args, PerTake::Written, quiet, &say).map(drop)
 }
 
-/// The model `--model` or `--solver` names, calibrating as `--anatomical-calibration` says.
+/// The model `--model` or `--solver` names, calibrating as `--anatomical-calibration` says
+/// (and refusing calibration options for a model without a calibration).
 pub fn load_model(args: &SolveArgs) -> anyhow::Result<Model> {
     let mut model = match &args.model {
         Some(dir) => Model::load(dir)?,
@@ -132,6 +141,9 @@ pub fn load_model(args: &SolveArgs) -> anyhow::Result<Model> {
             bail!("--anatomical-calibration calibrates MoCap-Solver's body; the Holden baseline has none");
         };
         solver.card.refinement = solver.card.refinement.held_at_anchors();
+    }
+    if args.symmetric_bones && matches!(model, Model::Holden(_)) {
+        bail!("--symmetric-bones calibrates MoCap-Solver's body; the Holden baseline has none");
     }
     Ok(model)
 }
@@ -186,7 +198,10 @@ pub fn solve_take(
     }
     let suit = args.markerset.as_deref().map(mocap_solver::io::read_suit).transpose()?;
     let solved = model
-        .solve_capture(&file.take, &SolveOptions { smoothing: !args.no_smoothing, suit })
+        .solve_capture(
+            &file.take,
+            &SolveOptions { smoothing: !args.no_smoothing, suit, symmetric_bones: args.symmetric_bones },
+        )
         .with_context(|| format!("{}: cannot solve", input.display()))?;
     for warning in solved.warnings() {
         say(format!("mocap: warning: {}: {warning}", input.display()));
@@ -246,7 +261,7 @@ pub fn solve_take(
         }
         .map_err(|e| super::with_path(e, truth))?;
         let e = solved
-            .error_against(&truth_skeleton, &truth_motion)
+            .error_against(&file.take, &truth_skeleton, &truth_motion)
             .with_context(|| format!("{}: cannot be compared with the solve", truth.display()))?;
         println!(
             "JPE {:.1} mm against {} ({} joints, {} frames); {:.1} mm after one rigid alignment",
@@ -264,6 +279,12 @@ pub fn solve_take(
             .map(|(name, ours, theirs)| format!("{name} {:.0}/{:.0}", 1000.0 * ours, 1000.0 * theirs))
             .collect();
         println!("bone lengths, solve/truth (mm): {}", bones.join(", "));
+        if let Some((solve, truth)) = e.marker_spread_mm {
+            println!(
+                "markers in the segments carrying them, mean wander (mm): solve {solve:.1}, truth {truth:.1} \
+                 (a truth above skin motion, a few mm, does not follow the markers itself)"
+            );
+        }
     }
     Ok(Solved {
         suit: solved.suit.name.clone(),

@@ -10,7 +10,7 @@ use crate::inference::ModelError;
 use crate::interface::{Animation, Solution, Solver, SuitMarkers};
 use crate::model::values;
 use crate::normalise::{RegistrationInputs, WindowSpan, normaliser};
-use crate::refine::{Anchor, Body, fit_take};
+use crate::refine::{Anchor, Body, MirrorPairs, Refinement, fit_take};
 use crate::registration::{ReliabilityModel, RigidTransform};
 use burn::prelude::*;
 use mocap_core::{Joint, Motion, Quat, Skeleton, Vec3};
@@ -75,7 +75,12 @@ impl MocapSolverModel {
         markers: &[Vec3],
         valid: &[bool],
     ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
-        Ok(self.animation(self.solve_poses(Cow::Borrowed(markers), Cow::Borrowed(valid), None)?))
+        Ok(self.animation(self.solve_poses(
+            Cow::Borrowed(markers),
+            Cow::Borrowed(valid),
+            None,
+            &self.card.refinement,
+        )?))
     }
 
     /// Solved poses as a skeleton, its motion and the marker configuration.
@@ -111,7 +116,7 @@ impl MocapSolverModel {
     /// # Errors
     /// If the shapes do not fit the model.
     pub fn solve_frames(&self, markers: &[Vec3], valid: &[bool]) -> Result<SolvedFrames, ModelError> {
-        let mut solved = self.solve_poses(Cow::Borrowed(markers), Cow::Borrowed(valid), None)?;
+        let mut solved = self.solve_poses(Cow::Borrowed(markers), Cow::Borrowed(valid), None, &self.card.refinement)?;
         let (j, frames) = (solved.joints, solved.root.len());
         let body = Body {
             parents: &self.card.joint_parents,
@@ -133,7 +138,8 @@ impl MocapSolverModel {
     }
 
     /// Solves markers into blended per-frame poses (see the module documentation), the
-    /// per-take fit on `suit`'s markers when given, else on the model's own.
+    /// per-take fit (`refinement`: the card's, or as a solve's options change it) on `suit`'s
+    /// markers when given, else on the model's own.
     ///
     /// # Errors
     /// If the shapes do not fit the model.
@@ -142,6 +148,7 @@ impl MocapSolverModel {
         markers: Cow<'_, [Vec3]>,
         valid: Cow<'_, [bool]>,
         suit: Option<&SuitMarkers>,
+        refinement: &Refinement,
     ) -> Result<SolvedPoses, ModelError> {
         let card = &self.card;
         let shape = card.shape();
@@ -229,7 +236,6 @@ impl MocapSolverModel {
             let zc = Tensor::cat(batches.iter().map(|b| b.1.clone()).collect(), 0);
             decoder.static_parts(&self.nets, median_rows(zs, n), median_rows(zc, n))
         });
-        let refinement = &card.refinement;
         let refined = refinement.iterations > 0;
         // With one skeleton per take or a fit, joint positions follow from the final poses;
         // only per-window skeletons need their windows' positions blended.
@@ -360,6 +366,7 @@ impl MocapSolverModel {
             valid,
             &placed,
             &anchors,
+            &MirrorPairs::by_name(&card.joint_names),
             refinement,
         );
         Ok(SolvedPoses { joints: j, local_rotations, root, offsets, configuration, window_positions })
@@ -431,9 +438,15 @@ impl Solver for MocapSolverModel {
 
     /// Raw markers only; `options` change nothing (overlapping windows are blended instead
     /// of smoothed).
-    fn solve_animation(&self, markers: Vec<Vec3>, valid: Vec<bool>, _: &SolveOptions) -> Result<Animation, ModelError> {
+    fn solve_animation(
+        &self,
+        markers: Vec<Vec3>,
+        valid: Vec<bool>,
+        options: &SolveOptions,
+    ) -> Result<Animation, ModelError> {
         // The markers go before the motion is built: an hour of each is 100 MB.
-        let poses = self.solve_poses(Cow::Owned(markers), Cow::Owned(valid), None)?;
+        let refinement = options.refinement(self.card.refinement);
+        let poses = self.solve_poses(Cow::Owned(markers), Cow::Owned(valid), None, &refinement)?;
         Ok(self.animation(poses))
     }
 
@@ -443,9 +456,10 @@ impl Solver for MocapSolverModel {
         markers: Vec<Vec3>,
         valid: Vec<bool>,
         suit: SuitMarkers,
-        _: &SolveOptions,
+        options: &SolveOptions,
     ) -> Result<Animation, ModelError> {
-        let poses = self.solve_poses(Cow::Owned(markers), Cow::Owned(valid), Some(&suit))?;
+        let refinement = options.refinement(self.card.refinement);
+        let poses = self.solve_poses(Cow::Owned(markers), Cow::Owned(valid), Some(&suit), &refinement)?;
         drop(suit);
         Ok(self.animation(poses))
     }
