@@ -86,9 +86,10 @@ pub struct SolveOptions {
 
 /// The [`Refinement::symmetry_prior`] of [`SolveOptions::symmetric_bones`]: a hundred frames'
 /// worth, a tenth of a take's calibration sample. CMU 135_02's long bones then come within
-/// 5% of its Vicon skeleton's (the left forearm from 11% short), but each synthetic
-/// validation split's JPE rises 0.1-0.2 mm and HDM05's against Vicon 14.9 -> 15.2 mm: the
-/// training bodies are as uneven as their sources, so it is not the default
+/// 5% of its Vicon skeleton's (the left forearm from 11% short), but the synthetic
+/// validation splits of `cmu41`, OptiTrack and Motion Analysis come out 0.1-0.2 mm worse
+/// (JPE) and HDM05 against Vicon 14.9 -> 15.2 mm: the training bodies are as uneven as
+/// their sources, so it is not the default
 /// (`bench/runs/2026-12-25-truth-and-twins.md`).
 pub const SYMMETRIC_BONES_FRAMES: f32 = 100.0;
 

@@ -82,8 +82,8 @@ pub struct SolveArgs {
     /// symmetric): where the markers settle one side and not the other (a wrist bar sitting
     /// low on one hand), the other follows its twin. CMU 135_02's long bones come within 5%
     /// of its Vicon skeleton's (the left forearm from 11% short); off by default, as the
-    /// synthetic validation bodies, as uneven as their sources, come out 0.1-0.2 mm worse.
-    /// MoCap-Solver, every suit.
+    /// synthetic validation bodies, as uneven as their sources, come out 0.1-0.2 mm worse
+    /// (HDM05 against Vicon 14.9 -> 15.2 mm). MoCap-Solver, every suit.
     #[arg(long)]
     pub symmetric_bones: bool,
     #[command(flatten)]
