@@ -187,7 +187,7 @@ void mocap_solver_free(struct MocapSolver *solver);
 // Solves a take with the solver's default options, exactly as `mocap solve` does: the
 // shipped suit whose markers the take's labels name most is chosen (a `Subject:` prefix is
 // ignored; `mocap_result_suit` says which), and a suit with a shipped model of its own
-// (OptiTrack, Motion Analysis) is solved by that model; the result covers every frame of
+// (OptiTrack, Motion Analysis, the Vicon production suit) is solved by that model; the result covers every frame of
 // the take at its rate. Fails with `MOCAP_STATUS_INCOMPATIBLE` when no suit fills enough of the
 // model's inputs. On success `*out_result` is a new result to free with
 // `mocap_result_free`. Thread-safe: several threads may solve with one solver at once.

@@ -183,19 +183,23 @@ fn a_suit_with_a_model_of_its_own_is_solved_by_it() {
 }
 
 #[test]
-fn the_motion_analysis_takes_are_solved_by_their_suits_own_model() {
+fn the_real_takes_in_a_suit_with_a_model_of_its_own_are_solved_by_it() {
     let Some(dir) = mocap_testdata::shared("testdata/c3d") else { return };
     let model = Model::embedded(SolverKind::DEFAULT).unwrap();
-    // Measured: Walk1 median 2.3 mm, worst marker RTHI 10.4; EVaRT 2.0 and RTHI 5.5; no
-    // frame over 30 mm in either (the shared model: worst 13.7 and 8.2 mm, 0.8% of EVaRT's
-    // frames over).
-    for file in ["c3dorg_s00_MotionAnalysis_Walk1.c3d", "c3dorg_s11_evart.c3d"] {
+    // Measured: Walk1 median 2.3 mm, worst marker RTHI 10.4; EVaRT 2.0 and RTHI 5.5; nimble
+    // 3.9 and RBSH 13.1; no frame over 30 mm in any (the shared model: worst 13.7, 8.2 and
+    // 13.2 mm, 0.8% of EVaRT's frames over).
+    for (file, suit, worst_mm) in [
+        ("c3dorg_s00_MotionAnalysis_Walk1.c3d", "motion-analysis", 12.0),
+        ("c3dorg_s11_evart.c3d", "motion-analysis", 12.0),
+        ("nimble_nick_freeform_001.c3d", "production53", 15.0),
+    ] {
         let take = read_markers(&dir.join(file), &ReadOptions::default()).unwrap().take;
         let solved = model.solve_capture(&take, &SolveOptions::default()).unwrap();
-        assert!(solved.suit.name == "motion-analysis" && solved.suit.suit_model, "{file}: {}", solved.suit.summary());
+        assert!(solved.suit.name == suit && solved.suit.suit_model, "{file}: {}", solved.suit.summary());
         let residuals = solved.residuals(&take).unwrap();
         assert!(residuals.median < 0.004, "{file}: {}", residuals.summary());
-        assert!(residuals.worst_marker().unwrap().1 < 0.012, "{file}: {}", residuals.summary());
+        assert!(residuals.worst_marker().unwrap().1 < worst_mm / 1000.0, "{file}: {}", residuals.summary());
         assert_eq!(residuals.share_over(FLAG_RESIDUAL), 0.0, "{file}: {}", residuals.summary());
     }
 }

@@ -55,11 +55,15 @@ static SOLVER: EmbeddedFolder = embedded_folder!("mocap_solver");
 /// The shipped suits that have a model of their own, trained on synthetic takes of that
 /// suit, and the folder each model was compiled from. The embedded model hands a capture
 /// in one of them to that model: on their test splits these beat the one model with
-/// calibration absorbing the suit (`bench/runs/2026-12-25-suit-models.md`).
-pub const SUIT_MODELS: &[&str] = &["optitrack-baseline", "motion-analysis"];
+/// calibration absorbing the suit (`bench/runs/2026-12-25-suit-models.md`,
+/// `2026-12-25-truth-and-twins.md`).
+pub const SUIT_MODELS: &[&str] = &["optitrack-baseline", "motion-analysis", "production53"];
 
-static SUIT_FOLDERS: &[EmbeddedFolder] =
-    &[embedded_folder!("suit_models/optitrack-baseline"), embedded_folder!("suit_models/motion-analysis")];
+static SUIT_FOLDERS: &[EmbeddedFolder] = &[
+    embedded_folder!("suit_models/optitrack-baseline"),
+    embedded_folder!("suit_models/motion-analysis"),
+    embedded_folder!("suit_models/production53"),
+];
 
 fn half_precision() -> HalfPrecisionAdapter {
     HalfPrecisionAdapter::new().with_module("SkeletonLinear").with_module("SkeletonConv")
@@ -99,7 +103,9 @@ impl MocapSolverModel {
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
         std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_owned(), source })?;
         let card = dir.join("model.json");
-        let json = serde_json::to_string_pretty(&self.card).expect("a model card serialises");
+        // Compact: a card is mostly standardisation vectors, which indenting doubles, and
+        // the shipped models are held to a size budget.
+        let json = serde_json::to_string(&self.card).expect("a model card serialises");
         std::fs::write(&card, json).map_err(|source| ModelError::Io { path: card, source })?;
         save_networks(&self.nets, &dir.join("networks.bpk"))?;
         self.reliability.0.save(&dir.join("reliability"))
@@ -165,7 +171,7 @@ impl HoldenModel {
     pub fn save(&self, dir: &Path) -> Result<(), ModelError> {
         std::fs::create_dir_all(dir).map_err(|source| ModelError::Io { path: dir.to_owned(), source })?;
         let card = dir.join("model.json");
-        let json = serde_json::to_string_pretty(&self.card).expect("a model card serialises");
+        let json = serde_json::to_string(&self.card).expect("a model card serialises");
         std::fs::write(&card, json).map_err(|source| ModelError::Io { path: card, source })?;
         self.net.0.save(&dir.join("holden"))?;
         if let Some(r) = &self.reliability {
