@@ -625,13 +625,13 @@ pub unsafe extern "C" fn mocap_solve_as(
         };
         let options = SolveOptions { suit, ..SolveOptions::default() };
         let solved = solver.model.solve_capture(&take.take, &options).map_err(model_failure)?;
-        let residuals = solved.residuals(&take.take).map_err(model_failure)?;
+        let residuals = solved.residuals(&*take.take).map_err(model_failure)?;
         let flagged = residuals.frames_over(FLAG_RESIDUAL);
         let mut warnings = solved.warnings();
         if !flagged.is_empty() {
             warnings.push(residuals.summary());
         }
-        let clean = solved.clean_markers(&take.take).map_err(model_failure)?;
+        let clean = solved.clean_markers(&*take.take).map_err(model_failure)?;
         let result = MocapResult {
             suit: c_strings([&solved.suit.name, &solved.suit.summary()]),
             joint_names: c_strings(solved.skeleton.joints.iter().map(|j| &j.name)),

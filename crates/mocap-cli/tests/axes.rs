@@ -57,6 +57,24 @@ fn a_y_up_capture_that_declares_no_axes_is_solved_upright_with_a_warning() {
 }
 
 #[test]
+fn a_take_given_to_the_solve_comes_back_as_solved() {
+    // nimble declares no axes and has a label held by another marker: the take is turned
+    // upright and relabelled in place, and the solve is the one made on copies.
+    let Some(input) = c3d("nimble_nick_freeform_001.c3d") else { return };
+    use mocap_solver::capture::{Model, SolveOptions, SolverKind};
+    let take = mocap_formats::read_markers(&input, &ReadOptions::default()).unwrap().take;
+    let model = Model::embedded(SolverKind::DEFAULT).unwrap();
+    let on_copies = model.solve_capture(&take, &SolveOptions::default()).unwrap();
+    let (in_place, as_solved) = model.solve_capture_owned(take.clone(), &SolveOptions::default()).unwrap();
+    assert!(in_place.assumed.is_some() && in_place.relabels.iter().any(|r| r.solved_again));
+    assert_eq!((&in_place.skeleton, &in_place.motion), (&on_copies.skeleton, &on_copies.motion));
+    assert_eq!(as_solved.take(), &*on_copies.oriented(&take), "upright, and no longer relabelled");
+    // (Compared as printed: a frame with no marker is NaN.)
+    let printed = |r: mocap_solver::capture::Residuals| format!("{r:?}");
+    assert_eq!(printed(in_place.residuals(&as_solved).unwrap()), printed(on_copies.residuals(&take).unwrap()));
+}
+
+#[test]
 fn captures_that_declare_their_axes_correctly_get_no_assumption() {
     for name in ["cmu_85_02.c3d", "hdm05_HDM_dg_06-03_03_120.c3d"] {
         let Some(input) = c3d(name) else { return };

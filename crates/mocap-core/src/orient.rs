@@ -334,23 +334,28 @@ impl MarkerTake {
     /// so that writing the take back in its source convention restores the file's numbers.
     pub fn assumed(&self, a: &Assumption) -> MarkerTake {
         let mut out = self.clone();
-        for p in &mut out.positions {
+        out.assume(a);
+        out
+    }
+
+    /// [`MarkerTake::assumed`] in place, for a take too long to copy.
+    pub fn assume(&mut self, a: &Assumption) {
+        for p in &mut self.positions {
             *p = a.rotation * (*p * a.scale);
         }
-        for r in &mut out.residuals {
+        for r in &mut self.residuals {
             *r *= a.scale;
         }
         if let Some(unit) = a.unit {
-            out.source.unit = unit;
+            self.source.unit = unit;
         }
         // Positions were read with `source.up`; they are now as if read with the found axis,
         // where it is a positive one and the old conversion was the identity.
         if let Some(up) = a.up.and_then(SignedAxis::positive)
             && self.source.up == UpAxis::Z
         {
-            out.source.up = up;
+            self.source.up = up;
         }
-        out
     }
 }
 

@@ -52,6 +52,36 @@ impl MarkerTake {
                 }
             }
         }
+        self.analog_resampled(&mut out, frames, rate);
+        out
+    }
+
+    /// The points of `columns` (frame-major; `None`: never valid) at another frame rate,
+    /// each with whether it is valid, as [`MarkerTake::resampled`] would give them: without
+    /// the rest of a resampled take, which for an hour-long one is hundreds of megabytes.
+    /// An invalid point is zero.
+    pub fn resampled_columns(&self, rate: f64, columns: &[Option<usize>]) -> (Vec<glam::Vec3>, Vec<bool>) {
+        assert!(rate > 0.0 && self.frame_rate > 0.0, "frame rates must be positive");
+        let n = self.marker_count();
+        let frames = frame_count(self.frame_count(), self.frame_rate, rate);
+        let mut points = Vec::with_capacity(frames * columns.len());
+        let mut valid = Vec::with_capacity(frames * columns.len());
+        for f in 0..frames {
+            let (i, a) = source(f, self.frame_rate, rate, self.frame_count());
+            for column in columns {
+                let point = column.and_then(|m| {
+                    let (k0, k1) = (i * n + m, (i + (a > 0.0) as usize) * n + m);
+                    (self.valid[k0] && self.valid[k1]).then(|| self.positions[k0].lerp(self.positions[k1], a))
+                });
+                valid.push(point.is_some());
+                points.push(point.unwrap_or(glam::Vec3::ZERO));
+            }
+        }
+        (points, valid)
+    }
+
+    /// `out`'s analog channels: this take's, their samples per frame kept.
+    fn analog_resampled(&self, out: &mut MarkerTake, frames: usize, rate: f64) {
         let a = &self.analog;
         if !a.channels.is_empty() && a.sample_count > 0 {
             let per_frame = (a.rate / self.frame_rate).round().max(1.0);
@@ -73,7 +103,6 @@ impl MarkerTake {
                 }));
             }
         }
-        out
     }
 }
 
@@ -122,6 +151,29 @@ mod tests {
         assert_eq!(double.position(1, 0), Some(Vec3::splat(0.5)));
         // Between frame 2 (valid) and frame 3 (missing): missing.
         assert_eq!(double.position(5, 0), None);
+    }
+
+    #[test]
+    fn some_columns_resample_as_the_whole_take_does() {
+        let mut take = MarkerTake::new(120.0, vec!["A".into(), "B".into(), "C".into()], 7);
+        for f in 0..7 {
+            for m in 0..3 {
+                take.set_position(f, m, Vec3::new(f as f32 * 0.37, m as f32, (f * m) as f32 * 0.11));
+            }
+        }
+        take.clear_position(3, 1);
+        let columns = [Some(2), None, Some(1)];
+        for rate in [60.0, 100.0, 240.0] {
+            let whole = take.resampled(rate);
+            let (points, valid) = take.resampled_columns(rate, &columns);
+            assert_eq!(points.len(), whole.frame_count() * 3);
+            for f in 0..whole.frame_count() {
+                for (k, column) in columns.iter().enumerate() {
+                    let want = column.and_then(|c| whole.position(f, c));
+                    assert_eq!(valid[f * 3 + k].then_some(points[f * 3 + k]), want, "{rate} Hz, frame {f}, {k}");
+                }
+            }
+        }
     }
 
     #[test]

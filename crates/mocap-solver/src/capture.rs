@@ -7,7 +7,9 @@ The capture's labels are matched to the model's markers (case-insensitive, any `
 prefix ignored); a model marker the capture lacks is occluded for the whole take, and points
 the model does not know are ignored (and named in [`SolvedCapture::ignored`]). The capture
 is solved at the model's frame rate and everything is resampled back, so the result covers
-every frame of the capture at its own rate.
+every frame of the capture at its own rate. [`Model::solve_capture_owned`] is the same solve
+for a caller that can hand the take over: it is turned upright and relabelled in place rather
+than on copies, and comes back as solved ([`AsSolved`]).
 */
 
 use crate::baseline::HoldenModel;
@@ -16,7 +18,7 @@ pub use crate::interface::Solver;
 use crate::interface::SuitMarkers;
 use crate::refine::Refinement;
 use crate::registration::marker_reliability;
-use crate::relabel::{Moves, Relabel, find_relabels, relabelled};
+use crate::relabel::{Moves, Relabel, find_relabels, relabel_in_place};
 use crate::solver::MocapSolverModel;
 use crate::suit::{SuitMatch, check_inputs, choose_suit, match_suit};
 use glam::{DQuat, DVec3};
@@ -144,6 +146,38 @@ pub struct SolvedCapture {
     pub relabels: Vec<Relabel>,
 }
 
+/// A capture in the frame its solve worked in (turned upright and rescaled where the solve
+/// assumed so): what [`Model::solve_capture_owned`] gives back. [`SolvedCapture`]'s methods
+/// read it as it is, where a take as given is turned on a copy first.
+#[derive(Clone, Debug)]
+pub struct AsSolved(MarkerTake);
+
+impl AsSolved {
+    /// The take, as solved.
+    pub fn take(&self) -> &MarkerTake {
+        &self.0
+    }
+}
+
+/// A capture [`SolvedCapture`]'s methods read: the take given to the solve, or the one it
+/// gave back ([`AsSolved`]).
+pub trait SolvedFrame {
+    /// This capture in the frame `solved` worked in.
+    fn in_frame_of<'a>(&'a self, solved: &SolvedCapture) -> Cow<'a, MarkerTake>;
+}
+
+impl SolvedFrame for MarkerTake {
+    fn in_frame_of<'a>(&'a self, solved: &SolvedCapture) -> Cow<'a, MarkerTake> {
+        solved.oriented(self)
+    }
+}
+
+impl SolvedFrame for AsSolved {
+    fn in_frame_of<'a>(&'a self, _: &SolvedCapture) -> Cow<'a, MarkerTake> {
+        Cow::Borrowed(&self.0)
+    }
+}
+
 impl SolvedCapture {
     /// The capture as it was solved: with [`SolvedCapture::assumed`] applied (turned upright,
     /// rescaled), else as given. Show or write this beside the solve so they line up.
@@ -171,7 +205,7 @@ impl SolvedCapture {
     ///
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
-    pub fn clean_markers(&self, capture: &MarkerTake) -> Result<CleanMarkers, ModelError> {
+    pub fn clean_markers(&self, capture: &impl SolvedFrame) -> Result<CleanMarkers, ModelError> {
         let capture = &*self.as_solved(capture)?;
         Ok(clean_markers(
             capture,
@@ -188,7 +222,7 @@ impl SolvedCapture {
     ///
     /// # Errors
     /// If `capture` has other frames or labels than the take that was solved.
-    pub fn residuals(&self, capture: &MarkerTake) -> Result<Residuals, ModelError> {
+    pub fn residuals(&self, capture: &impl SolvedFrame) -> Result<Residuals, ModelError> {
         let capture = &*self.as_solved(capture)?;
         let moves = Moves::new(&self.relabels);
         let matched: Vec<(usize, usize)> =
@@ -238,8 +272,8 @@ impl SolvedCapture {
     }
 
     /// The capture oriented as it was solved, checked to be the one solved.
-    fn as_solved<'a>(&self, capture: &'a MarkerTake) -> Result<Cow<'a, MarkerTake>, ModelError> {
-        let oriented = self.oriented(capture);
+    fn as_solved<'a>(&self, capture: &'a impl SolvedFrame) -> Result<Cow<'a, MarkerTake>, ModelError> {
+        let oriented = capture.in_frame_of(self);
         self.check_capture(&oriented)?;
         Ok(oriented)
     }
@@ -287,7 +321,7 @@ impl SolvedCapture {
     /// if `capture` is not the take solved.
     pub fn error_against(
         &self,
-        capture: &MarkerTake,
+        capture: &impl SolvedFrame,
         truth_skeleton: &Skeleton,
         truth_motion: &Motion,
     ) -> Result<TruthError, ModelError> {
@@ -719,22 +753,46 @@ impl Model {
     /// If the suit (chosen or given) fills too few of the model's inputs
     /// ([`crate::suit::check_inputs`]), or the capture has no frames.
     pub fn solve_capture(&self, take: &MarkerTake, options: &SolveOptions) -> Result<SolvedCapture, ModelError> {
+        self.solve_take(Cow::Borrowed(take), options).map(|(solved, _)| solved)
+    }
+
+    /// [`Model::solve_capture`] taking the capture and giving it back as solved: turned
+    /// upright and relabelled in place, not on copies, as a long take's copy is hundreds of
+    /// megabytes (`mocap solve` solves so). The same solve, the same figures.
+    ///
+    /// # Errors
+    /// As [`Model::solve_capture`].
+    pub fn solve_capture_owned(
+        &self,
+        take: MarkerTake,
+        options: &SolveOptions,
+    ) -> Result<(SolvedCapture, AsSolved), ModelError> {
+        let (solved, take) = self.solve_take(Cow::Owned(take), options)?;
+        Ok((solved, AsSolved(take.into_owned())))
+    }
+
+    /// The solve of both: `take` is copied only where it must change and is borrowed.
+    fn solve_take<'a>(
+        &self,
+        mut take: Cow<'a, MarkerTake>,
+        options: &SolveOptions,
+    ) -> Result<(SolvedCapture, Cow<'a, MarkerTake>), ModelError> {
         let names = self.marker_names();
         let references = self.solver().reference_markers();
         let found = match &options.suit {
             Some(suit) => {
-                let found = match_suit(suit, names, take, true);
-                check_inputs(&found, names, references, take)?;
+                let found = match_suit(suit, names, &take, true);
+                check_inputs(&found, names, references, &take)?;
                 found
             }
-            None => choose_suit(&MarkerSet::shipped(), names, references, take)?,
+            None => choose_suit(&MarkerSet::shipped(), names, references, &take)?,
         };
         if let Some(suit_model) = self.suit_model(&found.suit)? {
             // The suit's own model solves it as its own suit; the choice stays this one's.
             let options = SolveOptions { suit: Some(found.suit.clone()), ..options.clone() };
-            let mut solved = suit_model.solve_capture(take, &options)?;
+            let (mut solved, take) = suit_model.solve_take(take, &options)?;
             solved.suit = SuitChoice { forced: found.forced, ranking: found.ranking, suit_model: true, ..solved.suit };
-            return Ok(solved);
+            return Ok((solved, take));
         }
         // The model's own suit solves as the model was built to; any other through its inputs.
         let own =
@@ -747,18 +805,22 @@ impl Model {
         }
         // Axes and units from the body where the file does not declare them or the body
         // contradicts them; the user's --up/--units (Declaration::User) always stand.
-        let assumed = body_assumption(take);
-        let oriented = oriented(take, assumed.as_ref());
-        let take = &*oriented;
-        let (mut skeleton, mut motion, mut configuration) = self.solve_found(take, &found, own, options)?;
+        let assumed = body_assumption(&take);
+        if let Some(a) = &assumed {
+            take.to_mut().assume(a);
+        }
+        let (mut skeleton, mut motion, mut configuration) = self.solve_found(&take, &found, own, options)?;
         // Points handed to the wrong label, given back and solved again.
         let names: Vec<String> = found.suit.markers.iter().map(|m| m.name.clone()).collect();
-        let mut relabels = find_relabels(take, &found.columns, &names, &skeleton, &motion, &configuration);
+        let mut relabels = find_relabels(&take, &found.columns, &names, &skeleton, &motion, &configuration);
         if relabels.iter().any(|r| r.lasting(take.frame_rate)) {
-            (skeleton, motion, configuration) = self.solve_found(&relabelled(take, &relabels), &found, own, options)?;
+            let overwritten = relabel_in_place(take.to_mut(), &relabels);
+            let solved_again = self.solve_found(&take, &found, own, options);
+            overwritten.restore(take.to_mut());
+            (skeleton, motion, configuration) = solved_again?;
             relabels.iter_mut().for_each(|r| r.solved_again = true);
         }
-        Ok(SolvedCapture {
+        let solved = SolvedCapture {
             solver: self.kind(),
             skeleton,
             motion,
@@ -771,7 +833,8 @@ impl Model {
             columns: found.columns,
             assumed,
             relabels,
-        })
+        };
+        Ok((solved, take))
     }
 
     /// The shipped model of `suit`'s own, where this is the embedded model and that suit
@@ -796,16 +859,14 @@ impl Model {
     ) -> Result<(Skeleton, Motion, Vec<Vec<Influence>>), ModelError> {
         let rate = self.frame_rate();
         let resample = (take.frame_rate - rate).abs() > 1e-6;
-        let at_rate = if resample { Cow::Owned(take.resampled(rate)) } else { Cow::Borrowed(take) };
+        // The suit's markers at the model's rate, and no more of the take: an hour of them
+        // is a hundred megabytes.
+        let (markers, valid) =
+            if resample { take.resampled_columns(rate, &found.columns) } else { gather(take, &found.columns) };
         let (skeleton, motion, configuration) = if own {
-            let (markers, valid) = gather(&at_rate, &found.columns);
-            drop(at_rate);
             self.solver().solve_animation(markers, valid, options)?
         } else {
-            // The suit's markers first, the take at the model's rate dropped, then the
-            // model's inputs copied from them: an hour of each is a hundred megabytes.
-            let (markers, valid) = gather(&at_rate, &found.columns);
-            drop(at_rate);
+            // The model's inputs copied from the suit's markers.
             let suit = SuitMarkers {
                 markers,
                 valid,

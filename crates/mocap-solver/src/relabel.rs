@@ -18,7 +18,7 @@ a point is taken for another marker when
 [`find_relabels`] lists such points as runs of frames per label and marker, followed along
 the point's path into the frames beside where the solve's place for the marker was not near
 enough yet ([`CARRY_SPEED`]); residuals and clean markers count them as the markers they are
-([`relabelled`]), and the front ends say what was moved. A label held for
+([`Moves`]), and the front ends say what was moved. A label held for
 [`RESOLVE_SECONDS`] or more in one run pulls the fit: the take is then solved again with the
 points moved. Shorter ones the network already rides over (it was
 trained on label swaps of 0.05 s and more, Holden's, and a swap whose partner is occluded
@@ -199,25 +199,55 @@ fn carry_along_trajectories(
     }
 }
 
-/// `take` with every relabelled point moved to its marker's column (its residual and
-/// camera mask with it), the label's column empty there.
-pub fn relabelled(take: &MarkerTake, relabels: &[Relabel]) -> MarkerTake {
-    let mut out = take.clone();
+/// Moves every relabelled point of `take` to its marker's column (its residual and camera
+/// mask with it), the label's column empty there: in place, as a long take's copy is
+/// hundreds of megabytes, each move reading the take as it was. What the moves overwrote
+/// comes back with [`Overwritten::restore`].
+pub fn relabel_in_place(take: &mut MarkerTake, relabels: &[Relabel]) -> Overwritten {
     let n = take.labels.len();
+    // Plain loops: valgrind took nested flat_maps' state for uninitialised.
+    let mut cells = Vec::new();
     for r in relabels {
         let (from, to) = r.columns;
         for &(a, b) in &r.frames {
             for f in a..=b {
-                let (i, j) = (f * n + from, f * n + to);
-                out.positions[j] = take.positions[i];
-                out.valid[j] = true;
-                out.residuals[j] = take.residuals[i];
-                out.camera_masks[j] = take.camera_masks[i];
-                out.valid[i] = false;
+                cells.push((f * n + from, f * n + to));
             }
         }
     }
-    out
+    let cell =
+        |take: &MarkerTake, k: usize| (k, take.positions[k], take.valid[k], take.residuals[k], take.camera_masks[k]);
+    let mut saved = Vec::with_capacity(2 * cells.len());
+    let mut carried = Vec::with_capacity(cells.len());
+    for &(i, j) in &cells {
+        saved.push(cell(take, i));
+        saved.push(cell(take, j));
+        carried.push(cell(take, i));
+    }
+    for (&(i, j), &(_, position, _, residual, mask)) in cells.iter().zip(&carried) {
+        take.positions[j] = position;
+        take.valid[j] = true;
+        take.residuals[j] = residual;
+        take.camera_masks[j] = mask;
+        take.valid[i] = false;
+    }
+    Overwritten(saved)
+}
+
+/// The cells [`relabel_in_place`] wrote, as they were.
+#[must_use = "the take stays relabelled until restored"]
+pub struct Overwritten(Vec<(usize, Vec3, bool, f32, u8)>);
+
+impl Overwritten {
+    /// Puts the take back as it was before [`relabel_in_place`].
+    pub fn restore(self, take: &mut MarkerTake) {
+        for (k, position, valid, residual, mask) in self.0 {
+            take.positions[k] = position;
+            take.valid[k] = valid;
+            take.residuals[k] = residual;
+            take.camera_masks[k] = mask;
+        }
+    }
 }
 
 /// The relabellings of a take as moves per frame: its points as solved, read without a copy
@@ -317,7 +347,8 @@ mod tests {
         assert_eq!(found[0].summary(), "S:A's point was B's in 4 frame(s) (from 0: 3-6): relabelled");
         // Four frames at 100 Hz: too brief to solve again for; at 30 Hz, long enough.
         assert!(!found[0].lasting(100.0) && found[0].lasting(30.0));
-        let fixed = relabelled(&take, &found);
+        let mut fixed = take.clone();
+        let overwritten = relabel_in_place(&mut fixed, &found);
         let moves = Moves::new(&found);
         for f in 3..=6 {
             assert!(!fixed.valid[f * 4] && fixed.valid[f * 4 + 1]);
@@ -333,6 +364,8 @@ mod tests {
                 "frame {f}, column {c}"
             );
         }
+        overwritten.restore(&mut fixed);
+        assert_eq!(fixed, take, "restored as it was");
 
         // Two lost markers' places about as near the point: ambiguous, left as it is.
         let mut take = capture();

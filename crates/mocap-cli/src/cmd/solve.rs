@@ -197,21 +197,22 @@ pub fn solve_take(
         say(format!("mocap: warning: {}: {w}", input.display()));
     }
     let suit = args.markerset.as_deref().map(mocap_solver::io::read_suit).transpose()?;
-    let solved = model
-        .solve_capture(
-            &file.take,
+    // The take goes into the solve and comes back as solved (turned upright, rescaled, where
+    // the body overruled the file): an hour-long take is never copied whole.
+    let (solved, as_solved) = model
+        .solve_capture_owned(
+            file.take,
             &SolveOptions { smoothing: !args.no_smoothing, suit, symmetric_bones: args.symmetric_bones },
         )
         .with_context(|| format!("{}: cannot solve", input.display()))?;
     for warning in solved.warnings() {
         say(format!("mocap: warning: {}: {warning}", input.display()));
     }
-    let residuals = solved.residuals(&file.take)?;
-    // The capture as solved (turned upright, rescaled, where the body overruled the file).
-    let input_take = solved.oriented(&file.take);
+    let residuals = solved.residuals(&as_solved)?;
+    let input_take = as_solved.take();
     // Clean markers are as large as the capture: made only when asked for.
     let clean =
-        (markers_out.is_some() || report_path.is_some()).then(|| solved.clean_markers(&file.take)).transpose()?;
+        (markers_out.is_some() || report_path.is_some()).then(|| solved.clean_markers(&as_solved)).transpose()?;
     // The animation written: the solve itself, or carried onto the animator's character.
     let character = match &args.onto.character {
         Some(path) => {
@@ -224,11 +225,11 @@ pub fn solve_take(
     };
     let (skeleton, motion) = character.as_ref().map_or((&solved.skeleton, &solved.motion), |(s, m)| (s, m));
     let write = |path: &Path, clean: &MarkerTake| {
-        mocap_formats::write_solve(skeleton, motion, Some(&input_take), clean, path, &WriteOptions::default())
+        mocap_formats::write_solve(skeleton, motion, Some(input_take), clean, path, &WriteOptions::default())
             .with_context(|| format!("{}: cannot write", path.display()))
     };
     // The output is an animation format (checked above): it never holds clean markers.
-    write(output, &input_take)?;
+    write(output, input_take)?;
     if let (Some(path), Some(clean)) = (markers_out, &clean) {
         write(path, &clean.take)?;
     }
@@ -252,7 +253,7 @@ pub fn solve_take(
     let kind = if residuals.frames_over(FLAG_RESIDUAL).is_empty() { "" } else { "mocap: warning: " };
     say(format!("{kind}{}: {}", input.display(), residuals.summary()));
     if let Some(path) = picture {
-        crate::plot::solve_picture(path, &input_take, &solved.skeleton, &solved.motion, &input.display().to_string())?;
+        crate::plot::solve_picture(path, input_take, &solved.skeleton, &solved.motion, &input.display().to_string())?;
     }
     if let Some(truth) = truth {
         let (truth_skeleton, truth_motion) = match &args.truth_skeleton {
@@ -261,7 +262,7 @@ pub fn solve_take(
         }
         .map_err(|e| super::with_path(e, truth))?;
         let e = solved
-            .error_against(&file.take, &truth_skeleton, &truth_motion)
+            .error_against(&as_solved, &truth_skeleton, &truth_motion)
             .with_context(|| format!("{}: cannot be compared with the solve", truth.display()))?;
         println!(
             "JPE {:.1} mm against {} ({} joints, {} frames); {:.1} mm after one rigid alignment",
