@@ -82,27 +82,14 @@ pub struct SolveOptions {
     /// ([`crate::suit::choose_suit`]).
     pub suit: Option<MarkerSet>,
     /// MoCap-Solver's per-take calibration holds each left bone near its right twin's
-    /// mirror image ([`SYMMETRIC_BONES_FRAMES`]), whichever model solves the suit.
+    /// mirror image ([`Refinement::with_symmetric_bones`]), whichever model solves the suit.
     pub symmetric_bones: bool,
 }
-
-/// The [`Refinement::symmetry_prior`] of [`SolveOptions::symmetric_bones`]: a hundred frames'
-/// worth, a tenth of a take's calibration sample. CMU 135_02's long bones then come within
-/// 5% of its Vicon skeleton's (the left forearm from 11% short), but the synthetic
-/// validation splits of `cmu41`, OptiTrack and Motion Analysis come out 0.1-0.2 mm worse
-/// (JPE) and HDM05 against Vicon 14.9 -> 15.2 mm: the training bodies are as uneven as
-/// their sources, so it is not the default
-/// (`bench/runs/2026-12-25-truth-and-twins.md`).
-pub const SYMMETRIC_BONES_FRAMES: f32 = 100.0;
 
 impl SolveOptions {
     /// A model's per-take fit, `refinement`, as these options change it.
     pub fn refinement(&self, refinement: Refinement) -> Refinement {
-        if self.symmetric_bones {
-            Refinement { symmetry_prior: SYMMETRIC_BONES_FRAMES, ..refinement }
-        } else {
-            refinement
-        }
+        if self.symmetric_bones { refinement.with_symmetric_bones() } else { refinement }
     }
 }
 

@@ -127,6 +127,12 @@ impl Refinement {
         Refinement { anchor_prior: ANATOMICAL_ANCHOR_FRAMES, anchor_slack: 0.0, anchor_limb_roots: true, ..self }
     }
 
+    /// The calibration `mocap solve --symmetric-bones` asks for: each left bone held near its
+    /// right twin's mirror image, [`SYMMETRIC_BONES_FRAMES`] frames' worth.
+    pub fn with_symmetric_bones(self) -> Refinement {
+        Refinement { symmetry_prior: SYMMETRIC_BONES_FRAMES, ..self }
+    }
+
     fn default_calibration_prior() -> f32 {
         Refinement::default().calibration_prior
     }
@@ -197,6 +203,15 @@ impl Anchor {
         self.offset + d * (along * (offsets[bone].length() / length - 1.0))
     }
 }
+
+/// The [`Refinement::symmetry_prior`] of [`Refinement::with_symmetric_bones`] (`mocap solve
+/// --symmetric-bones`): a hundred frames' worth, a tenth of a take's calibration sample.
+/// CMU 135_02's long bones then come within 5% of its Vicon skeleton's (the left forearm
+/// from 11% short), but the synthetic validation splits of `cmu41`, OptiTrack and Motion
+/// Analysis come out 0.1-0.2 mm worse (JPE) and HDM05 against Vicon 14.9 -> 15.2 mm: the
+/// training bodies are as uneven as their sources, so it is not the default
+/// (`bench/runs/2026-12-25-truth-and-twins.md`).
+pub const SYMMETRIC_BONES_FRAMES: f32 = 100.0;
 
 /// The [`Refinement::anchor_prior`] of the shipped recipe and of `mocap solve
 /// --anatomical-calibration`: ten frames' worth, a hundredth of a take's calibration
@@ -1080,7 +1095,7 @@ mod tests {
             let settings = Refinement { symmetry_prior, ..Refinement::default() };
             calibrate_body(&start, &local, &root, &markers, &valid, &[], &mirrored, &settings).0[4]
         };
-        let (free, held) = (right_forearm(0.0), right_forearm(crate::capture::SYMMETRIC_BONES_FRAMES));
+        let (free, held) = (right_forearm(0.0), right_forearm(SYMMETRIC_BONES_FRAMES));
         assert!(free.distance(short[4]) < 1e-3, "with nothing to tell it, it stays: {free:?}");
         // Measured: 50 -> 18 mm from its twin's mirror image (the pull towards the starting
         // estimate holds the rest).

@@ -217,14 +217,13 @@ pub fn relabel_in_place(take: &mut MarkerTake, relabels: &[Relabel]) -> Overwrit
     }
     let cell =
         |take: &MarkerTake, k: usize| (k, take.positions[k], take.valid[k], take.residuals[k], take.camera_masks[k]);
+    // Each move's source first, then its destination: the sources are what the moves carry.
     let mut saved = Vec::with_capacity(2 * cells.len());
-    let mut carried = Vec::with_capacity(cells.len());
     for &(i, j) in &cells {
         saved.push(cell(take, i));
         saved.push(cell(take, j));
-        carried.push(cell(take, i));
     }
-    for (&(i, j), &(_, position, _, residual, mask)) in cells.iter().zip(&carried) {
+    for (&(i, j), &(_, position, _, residual, mask)) in cells.iter().zip(saved.iter().step_by(2)) {
         take.positions[j] = position;
         take.valid[j] = true;
         take.residuals[j] = residual;
