@@ -377,7 +377,6 @@ impl SolvedCapture {
             })
             .collect();
         let truth_joint = |i: usize| pairs.iter().find(|p| p.0 == i).map(|p| p.1);
-        let solve_pose = |f: usize, i: usize| (our_frames[f][i].0.as_dquat(), our_frames[f][i].1.as_dvec3());
         let truth_pose = |f: usize, t: usize| {
             let (q, p) = their_frames[f][t];
             (rotation * q.as_dquat(), rotation * (p.as_dvec3() - ct) + co)
@@ -390,11 +389,14 @@ impl SolvedCapture {
             };
             let Some(t) = truth_joint(joint) else { continue };
             let (mut in_solve, mut in_truth) = (Vec::new(), Vec::new());
-            for f in 0..frames {
-                if let Some(point) = moves.point(capture, f, column) {
+            for (f, world) in our_frames.iter().enumerate() {
+                // A point the solve puts over FAR_RESIDUAL off (a mislabel, a ghost) is no
+                // marker riding its segment, in either body.
+                let near = |p: &Vec3| p.distance(skin(&self.configuration[m], world)) <= FAR_RESIDUAL;
+                if let Some(point) = moves.point(capture, f, column).filter(near) {
                     let point = point.as_dvec3();
                     let local = |(q, p): (DQuat, DVec3)| q.inverse() * (point - p);
-                    in_solve.push(local(solve_pose(f, joint)));
+                    in_solve.push(local((world[joint].0.as_dquat(), world[joint].1.as_dvec3())));
                     in_truth.push(local(truth_pose(f, t)));
                 }
             }
@@ -516,7 +518,8 @@ pub struct TruthError {
     pub frames: usize,
     /// How far the captured markers wander in the segments that carry them, mm, as
     /// `(solve, truth)`: for each solved marker, its mean distance from its mean place in
-    /// the frame of the joint it is skinned to first, averaged over the markers (`None`
+    /// the frame of the joint it is skinned to first, over the frames where the solve has it
+    /// within [`FAR_RESIDUAL`] (mislabels and ghosts left out), averaged over the markers (`None`
     /// when none was captured in enough frames). A body that follows its markers keeps this
     /// at skin motion, a few mm; a truth far above that does not follow the markers itself,
     /// so no solve that does can agree with it much closer than that.
