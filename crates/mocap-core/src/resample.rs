@@ -109,26 +109,43 @@ impl MarkerTake {
 impl Motion {
     /// This motion at another frame rate (slerp for rotations, lerp for translations).
     pub fn resampled(&self, rate: f64) -> Motion {
+        self.clone().into_resampled(rate)
+    }
+
+    /// [`Motion::resampled`], giving up this motion's rotations before its translations are
+    /// resampled: an hour of a 24-joint body at 120 Hz is 290 MB, and both at once more.
+    pub fn into_resampled(self, rate: f64) -> Motion {
         assert!(rate > 0.0 && self.frame_rate > 0.0, "frame rates must be positive");
         let n = self.joint_count;
         let old_frames = self.frame_count();
         let frames = frame_count(old_frames, self.frame_rate, rate);
-        let mut out = Motion {
-            frame_rate: rate,
-            joint_count: n,
-            rotations: Vec::with_capacity(frames * n),
-            translations: Vec::with_capacity(frames * n),
-        };
-        for f in 0..frames {
-            let (i, a) = source(f, self.frame_rate, rate, old_frames);
-            let j = (i + 1).min(old_frames - 1);
-            for k in 0..n {
-                out.rotations.push(self.rotations[i * n + k].slerp(self.rotations[j * n + k], a));
-                out.translations.push(self.translations[i * n + k].lerp(self.translations[j * n + k], a));
-            }
-        }
-        out
+        let sources: Vec<(usize, usize, f32)> = (0..frames)
+            .map(|f| {
+                let (i, a) = source(f, self.frame_rate, rate, old_frames);
+                (i, (i + 1).min(old_frames - 1), a)
+            })
+            .collect();
+        let Motion { rotations, translations, .. } = self;
+        let new_rotations = resample_rows(&rotations, n, &sources, |a, b, t| a.slerp(b, t));
+        drop(rotations);
+        let new_translations = resample_rows(&translations, n, &sources, |a, b, t| a.lerp(b, t));
+        Motion { frame_rate: rate, joint_count: n, rotations: new_rotations, translations: new_translations }
     }
+}
+
+/// Rows of `n` values, each new row blended between two old ones (`sources`: old row,
+/// next old row, weight of the next).
+fn resample_rows<T: Copy>(
+    old: &[T],
+    n: usize,
+    sources: &[(usize, usize, f32)],
+    blend: impl Fn(T, T, f32) -> T,
+) -> Vec<T> {
+    let mut out = Vec::with_capacity(sources.len() * n);
+    for &(i, j, a) in sources {
+        out.extend((0..n).map(|k| blend(old[i * n + k], old[j * n + k], a)));
+    }
+    out
 }
 
 #[cfg(test)]

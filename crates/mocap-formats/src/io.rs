@@ -20,14 +20,33 @@ impl FileBytes {
             // SAFETY: the map is read-only and dropped before this call returns; a file
             // truncated meanwhile by another process would fault, as with any mmap reader
             // (ripgrep makes the same trade).
-            // Populated up front: one kernel call instead of a page fault per 4 KiB.
-            if let Ok(map) = unsafe { memmap2::MmapOptions::new().populate().map(&file) } {
+            // Not populated up front: a reader that hands back what it has decoded
+            // (`done_with`) then never holds the whole file. Read ahead, as it reads in order.
+            if let Ok(map) = unsafe { memmap2::MmapOptions::new().map(&file) } {
+                #[cfg(unix)]
+                let _ = map.advise(memmap2::Advice::Sequential);
                 return Ok(FileBytes::Mapped(map));
             }
         }
         let mut bytes = Vec::with_capacity(len as usize);
         std::io::Read::read_to_end(&mut &file, &mut bytes).map_err(|e| Error::io(path, e))?;
         Ok(FileBytes::Read(bytes))
+    }
+}
+
+impl FileBytes {
+    /// Hands back the pages of `range`, which the reader is done with, so that a mapped
+    /// hour-long take is not held twice, as the file and as decoded. Touched again, they are
+    /// read again from the file.
+    pub(crate) fn done_with(&self, range: std::ops::Range<usize>) {
+        #[cfg(unix)]
+        if let FileBytes::Mapped(map) = self {
+            // SAFETY: the map is a read-only file mapping: pages dropped from it (MADV_DONTNEED)
+            // are read from the file again if touched, so no byte changes. Failing leaves them.
+            let _ = unsafe { map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, range.start, range.len()) };
+        }
+        #[cfg(not(unix))]
+        let _ = range;
     }
 }
 

@@ -339,7 +339,7 @@ pub fn read_markers(path: &Path, options: &ReadOptions) -> Result<MarkerFile, Er
     let format = Format::from_path(path).ok_or_else(|| unknown_extension(path))?;
     let bytes = FileBytes::open(path)?;
     match format {
-        Format::C3d => c3d::read_bytes(&bytes, options),
+        Format::C3d => c3d::read_file_bytes(&bytes, options),
         Format::Trc => trc::read_bytes(&bytes, options),
         _ => Err(Error::Unsupported {
             format,

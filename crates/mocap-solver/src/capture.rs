@@ -214,7 +214,9 @@ impl SolvedCapture {
         let moves = Moves::new(&self.relabels);
         let matched: Vec<(usize, usize)> =
             self.columns.iter().enumerate().filter_map(|(m, c)| c.map(|c| (m, c))).collect();
-        let mut per_marker: Vec<Vec<f32>> = vec![Vec::new(); matched.len()];
+        // At most a distance per frame each: reserved, not grown by doubling (an hour of a
+        // 53-marker suit at 120 Hz is 92 MB of them).
+        let mut per_marker: Vec<Vec<f32>> = (0..matched.len()).map(|_| Vec::with_capacity(capture.frames)).collect();
         let mut per_frame = vec![f32::NAN; capture.frames];
         let mut per_frame_near = vec![f32::NAN; capture.frames];
         let mut far_frames = vec![0usize; matched.len()];
@@ -248,14 +250,18 @@ impl SolvedCapture {
             .filter(|(_, frames)| *frames > 0)
             .map(|(&(marker, _), frames)| (self.markers[marker].clone(), frames))
             .collect();
-        let mut all: Vec<f32> = per_marker.iter().flatten().copied().collect();
-        let (median, p95) = (quantile(&mut all, 0.5), quantile(&mut all, 0.95));
-        let per_marker = matched
+        let per_marker_median = matched
             .iter()
             .zip(&mut per_marker)
             .map(|(&(marker, _), d)| (self.markers[marker].clone(), quantile(d, 0.5)))
             .collect();
-        Ok(Residuals { per_frame, per_frame_near, far_markers, per_marker_median: per_marker, median, p95 })
+        // Every distance, each marker's given up as it joins (a median reorders, never changes, them).
+        let mut all = Vec::with_capacity(per_marker.iter().map(Vec::len).sum());
+        for d in per_marker {
+            all.extend(d);
+        }
+        let (median, p95) = (quantile(&mut all, 0.5), quantile(&mut all, 0.95));
+        Ok(Residuals { per_frame, per_frame_near, far_markers, per_marker_median, median, p95 })
     }
 
     /// The capture oriented as it was solved, checked to be the one solved.
@@ -804,6 +810,9 @@ impl Model {
         let names: Vec<String> = found.suit.markers.iter().map(|m| m.name.clone()).collect();
         let mut relabels = find_relabels(&take, &found.columns, &names, &skeleton, &motion, &configuration);
         if relabels.iter().any(|r| r.lasting(take.frame_rate)) {
+            // The first solve has told what to relabel and is replaced: not held through the
+            // second (an hour's motion is 290 MB at 120 Hz).
+            drop(std::mem::take(&mut motion));
             let overwritten = relabel_in_place(take.to_mut(), &relabels);
             let solved_again = self.solve_found(&take, &found, own, options);
             overwritten.restore(take.to_mut());
@@ -867,7 +876,7 @@ impl Model {
             let (markers, valid) = suit.model_inputs(&found.inputs);
             self.solver().solve_suit(markers, valid, suit, options)?
         };
-        let mut motion = if resample { motion.resampled(take.frame_rate) } else { motion };
+        let mut motion = if resample { motion.into_resampled(take.frame_rate) } else { motion };
         fit_frame_count(&mut motion, take.frames);
         Ok((skeleton, motion, configuration))
     }

@@ -18,6 +18,7 @@ mod writer;
 
 pub use processor::Processor;
 pub use reader::read_bytes;
+pub(crate) use reader::read_file_bytes;
 pub use writer::write;
 
 /// How a C3D writer stores point and analog values.

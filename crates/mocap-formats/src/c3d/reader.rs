@@ -3,11 +3,13 @@
 use super::header::{BLOCK, Header, MAGIC};
 use super::params;
 use super::processor::Processor;
+use crate::io::FileBytes;
 use crate::{Error, Format, MarkerFile, ReadOptions, Warnings, declaration};
 use mocap_core::{
     Analog, AnalogChannel, Conventions, Declared, Event, LengthUnit, MarkerTake, Parameters, UpAxis, Vec3,
 };
 use rayon::prelude::*;
+use std::ops::Range;
 
 /// Frames decoded per parallel task: large enough to amortise scheduling, small enough
 /// to balance two to sixteen cores.
@@ -41,8 +43,29 @@ impl Layout {
     }
 }
 
+/// Data decoded at a time, after which the reader is done with its bytes: a mapped file's
+/// pages then go back (see [`read_file_bytes`]).
+const SLAB_BYTES: usize = 32 << 20;
+
 /// Reads a C3D file from its bytes.
 pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Error> {
+    read_with(bytes, options, SLAB_BYTES, &|_| {})
+}
+
+/// Reads a C3D file from a file's bytes, handing back each slab of the data section once it
+/// is decoded: an hour-long take is not held twice, as the file and as decoded.
+pub(crate) fn read_file_bytes(bytes: &FileBytes, options: &ReadOptions) -> Result<MarkerFile, Error> {
+    read_with(bytes, options, SLAB_BYTES, &|range| bytes.done_with(range))
+}
+
+/// Reads a C3D file from `bytes`, about `slab_bytes` of its data section at a time, calling
+/// `done_with` on each byte range of it once decoded.
+fn read_with(
+    bytes: &[u8],
+    options: &ReadOptions,
+    slab_bytes: usize,
+    done_with: &dyn Fn(Range<usize>),
+) -> Result<MarkerFile, Error> {
     let mut warnings = Warnings::default();
     let header_block: &[u8; BLOCK] = bytes.get(..BLOCK).and_then(|b| b.try_into().ok()).ok_or_else(|| {
         Error::parse(
@@ -151,8 +174,17 @@ pub fn read_bytes(bytes: &[u8], options: &ReadOptions) -> Result<MarkerFile, Err
     };
     // Past the end only when no frame has any bytes: then nothing is read from it.
     let data = bytes.get(layout.data_offset..).unwrap_or_default();
-    decode_points(data, &layout, processor, source, &mut take);
-    take.analog = decode_analog(data, &layout, processor, &parameters, &mut warnings);
+    let (mut analog, analog_scaling) = analog_channels(&layout, &parameters, &mut warnings);
+    let frame_bytes = layout.frame_bytes().max(1);
+    let slab = (slab_bytes / frame_bytes).max(1);
+    for start in (0..layout.frames).step_by(slab) {
+        let frames = start..(start + slab).min(layout.frames);
+        decode_points(data, &layout, processor, source, &mut take, frames.clone());
+        decode_analog(data, &layout, processor, &analog_scaling, &mut analog, frames.clone());
+        let bytes = (layout.data_offset + frames.start * frame_bytes)..(layout.data_offset + frames.end * frame_bytes);
+        done_with(bytes);
+    }
+    take.analog = analog;
     take.events = events(&parameters, &header);
     if let Some(n) = count(&parameters, "ROTATION", "USED").filter(|&n| n > 0) {
         warnings.push(
@@ -451,7 +483,15 @@ fn whole_analog_rate(rate: f64, frame_rate: f64, analog_words: usize, channels: 
     whole
 }
 
-fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, take: &mut MarkerTake) {
+/// Decodes the points of `frames` into `take`.
+fn decode_points(
+    data: &[u8],
+    layout: &Layout,
+    p: Processor,
+    conv: Conventions,
+    take: &mut MarkerTake,
+    frames: Range<usize>,
+) {
     let n = layout.points;
     if n == 0 || layout.frames == 0 {
         return;
@@ -461,14 +501,15 @@ fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, 
     let metres = conv.unit.metres() as f32;
     let residual_metres = scale * metres;
     let chunk = n * FRAMES_PER_TASK;
-    take.positions
+    let cells = frames.start * n..frames.end * n;
+    take.positions[cells.clone()]
         .par_chunks_mut(chunk)
-        .zip(take.valid.par_chunks_mut(chunk))
-        .zip(take.residuals.par_chunks_mut(chunk))
-        .zip(take.camera_masks.par_chunks_mut(chunk))
+        .zip(take.valid[cells.clone()].par_chunks_mut(chunk))
+        .zip(take.residuals[cells.clone()].par_chunks_mut(chunk))
+        .zip(take.camera_masks[cells].par_chunks_mut(chunk))
         .enumerate()
         .for_each(|(task, (((pos, valid), res), cam))| {
-            let first = task * FRAMES_PER_TASK;
+            let first = frames.start + task * FRAMES_PER_TASK;
             for (f, (((pos, valid), res), cam)) in pos
                 .chunks_exact_mut(n)
                 .zip(valid.chunks_exact_mut(n))
@@ -510,12 +551,20 @@ fn decode_points(data: &[u8], layout: &Layout, p: Processor, conv: Conventions, 
         });
 }
 
-fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w: &mut Warnings) -> Analog {
+/// How each analog channel's stored values become physical ones.
+struct AnalogScaling {
+    unsigned: bool,
+    offsets: Vec<f32>,
+    gains: Vec<f32>,
+}
+
+/// The analog channels the parameters describe, their samples zero until decoded.
+fn analog_channels(layout: &Layout, ps: &Parameters, w: &mut Warnings) -> (Analog, AnalogScaling) {
     let channels = layout.channels;
     let spf = layout.samples_per_frame;
     let mut analog = Analog { rate: layout.analog_rate, general_scale: 1.0, ..Analog::default() };
     if channels == 0 {
-        return analog;
+        return (analog, AnalogScaling { unsigned: false, offsets: Vec::new(), gains: Vec::new() });
     }
     let general_scale = float(ps, "ANALOG", "GEN_SCALE").filter(|g| g.is_finite()).unwrap_or(1.0);
     let unsigned = analog_is_unsigned(ps);
@@ -558,17 +607,34 @@ fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w:
     let samples = layout.frames * spf;
     analog.sample_count = samples;
     analog.values = vec![0.0; channels * samples];
+    let gains = (0..channels).map(|c| scales[c] * general_scale).collect();
+    (analog, AnalogScaling { unsigned, offsets, gains })
+}
+
+/// Decodes the analog samples of `frames` into `analog` (channel-major).
+fn decode_analog(
+    data: &[u8],
+    layout: &Layout,
+    p: Processor,
+    scaling: &AnalogScaling,
+    analog: &mut Analog,
+    frames: Range<usize>,
+) {
+    let (channels, spf) = (layout.channels, layout.samples_per_frame);
+    if channels == 0 {
+        return;
+    }
+    let samples = analog.sample_count;
     let frame_bytes = layout.frame_bytes();
     let word = layout.word();
     let point_bytes = layout.points * 4 * word;
-    let gain: Vec<f32> = (0..channels).map(|c| scales[c] * general_scale).collect();
     analog.values.par_chunks_mut(samples.max(1)).enumerate().for_each(|(c, out)| {
-        let (offset, gain) = (offsets[c], gain[c]);
-        for f in 0..layout.frames {
+        let (offset, gain) = (scaling.offsets[c], scaling.gains[c]);
+        for f in frames.clone() {
             let block = &data[f * frame_bytes + point_bytes..];
             for s in 0..spf {
                 let b = &block[(s * channels + c) * word..];
-                let raw = match (layout.float, unsigned) {
+                let raw = match (layout.float, scaling.unsigned) {
                     (true, _) => p.f32(b),
                     (false, false) => p.i16(b) as f32,
                     (false, true) => p.u16(b) as f32,
@@ -577,7 +643,6 @@ fn decode_analog(data: &[u8], layout: &Layout, p: Processor, ps: &Parameters, w:
             }
         }
     });
-    analog
 }
 
 fn events(ps: &Parameters, header: &Header) -> Vec<Event> {
@@ -702,4 +767,56 @@ fn padded<T>(mut v: Vec<T>, n: usize, fill: impl FnMut() -> T) -> Vec<T> {
     v.truncate(n);
     v.resize_with(n, fill);
     v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::WriteOptions;
+    use crate::c3d::{Storage, write};
+    use std::cell::RefCell;
+
+    /// 5 markers with gaps and 3 analog channels at 4 samples a frame, 700 frames.
+    fn take() -> MarkerTake {
+        let mut take = MarkerTake::new(100.0, (0..5).map(|m| format!("M{m}")).collect(), 700);
+        for f in 0..700 {
+            for m in (0..5).filter(|m| (f / 30 + m) % 4 != 0) {
+                take.set_position(f, m, Vec3::new(f as f32 * 1e-3, m as f32 * 0.1, 1.0 + (f as f32 * 0.05).sin()));
+            }
+        }
+        let samples = 700 * 4;
+        take.analog = Analog {
+            rate: 400.0,
+            channels: (0..3)
+                .map(|c| AnalogChannel { label: format!("A{c}"), scale: 1.0, ..Default::default() })
+                .collect(),
+            sample_count: samples,
+            values: (0..3 * samples).map(|i| ((i * 7919) % 1000) as f32).collect(),
+            general_scale: 1.0,
+        };
+        take
+    }
+
+    #[test]
+    fn a_take_read_a_slab_at_a_time_is_the_take_read_whole() {
+        for storage in [Storage::Int16, Storage::Float] {
+            let mut bytes = Vec::new();
+            write(&take(), &mut bytes, &WriteOptions { c3d_storage: storage, ..Default::default() }).unwrap();
+            let whole = read_bytes(&bytes, &ReadOptions::default()).unwrap().take;
+            let handed_back = RefCell::new(Vec::new());
+            // 37 frames' bytes and a little: slabs of 37 frames, the last one short.
+            let frame_bytes = (5 * 4 + 3 * 4) * if storage == Storage::Float { 4 } else { 2 };
+            let slabbed =
+                read_with(&bytes, &ReadOptions::default(), 37 * frame_bytes + 5, &|r| handed_back.borrow_mut().push(r))
+                    .unwrap()
+                    .take;
+            assert_eq!(slabbed, whole, "{storage:?}");
+            assert_eq!(whole.analog.sample_count, 700 * 4);
+            // Every byte of the data section handed back once, in order, a slab at a time.
+            let ranges = handed_back.into_inner();
+            assert_eq!(ranges.len(), 700usize.div_ceil(37), "{storage:?}");
+            assert!(ranges.windows(2).all(|w| w[0].end == w[1].start), "{storage:?}");
+            assert_eq!(ranges.last().unwrap().end - ranges[0].start, 700 * frame_bytes, "{storage:?}");
+        }
+    }
 }
