@@ -255,12 +255,7 @@ impl SolvedCapture {
             .zip(&mut per_marker)
             .map(|(&(marker, _), d)| (self.markers[marker].clone(), quantile(d, 0.5)))
             .collect();
-        // Every distance, each marker's given up as it joins (a median reorders, never changes, them).
-        let mut all = Vec::with_capacity(per_marker.iter().map(Vec::len).sum());
-        for d in per_marker {
-            all.extend(d);
-        }
-        let (median, p95) = (quantile(&mut all, 0.5), quantile(&mut all, 0.95));
+        let (median, p95) = (quantile_of_all(&per_marker, 0.5), quantile_of_all(&per_marker, 0.95));
         Ok(Residuals { per_frame, per_frame_near, far_markers, per_marker_median, median, p95 })
     }
 
@@ -675,6 +670,28 @@ fn quantile(values: &mut [f32], q: f32) -> f32 {
     *values.select_nth_unstable_by(k, f32::total_cmp).1
 }
 
+/// [`quantile`] of every value of `lists` (distances: none negative) without joining them,
+/// which for an hour of a 53-marker suit at 120 Hz would copy 92 MB. Non-negative floats
+/// order as their bits: the values are counted by their top 16 bits, and only the bin
+/// holding the wanted rank is gathered and searched.
+fn quantile_of_all(lists: &[Vec<f32>], q: f32) -> f32 {
+    let n: usize = lists.iter().map(Vec::len).sum();
+    if n == 0 {
+        return f32::NAN;
+    }
+    let k = ((n - 1) as f32 * q).round() as usize;
+    let bin_of = |v: f32| (v.to_bits() >> 16) as usize;
+    let mut counts = vec![0usize; 1 << 16];
+    lists.iter().flatten().for_each(|&v| counts[bin_of(v)] += 1);
+    let (mut below, mut bin) = (0, 0);
+    while below + counts[bin] <= k {
+        below += counts[bin];
+        bin += 1;
+    }
+    let mut in_bin: Vec<f32> = lists.iter().flatten().copied().filter(|&v| bin_of(v) == bin).collect();
+    *in_bin.select_nth_unstable_by(k - below, f32::total_cmp).1
+}
+
 /// A solve's clean markers, with the confidence in each.
 #[derive(Clone, Debug)]
 pub struct CleanMarkers {
@@ -961,6 +978,34 @@ fn clean_markers(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_quantile_of_many_lists_is_the_quantile_of_them_joined() {
+        // Distances over six decades, with ties, zeros and an empty list.
+        let mut seed = 12345u32;
+        let mut next = || {
+            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            seed
+        };
+        let mut lists: Vec<Vec<f32>> = (0..7)
+            .map(|m| {
+                (0..(m * 913) % 4000)
+                    .map(|_| match next() % 10 {
+                        0 => 0.0,
+                        1 => 0.004,
+                        _ => (next() % 1_000_000) as f32 * 1e-6 * 10f32.powi((next() % 4) as i32 - 3),
+                    })
+                    .collect()
+            })
+            .collect();
+        lists[3].clear();
+        let mut joined: Vec<f32> = lists.iter().flatten().copied().collect();
+        assert!(joined.len() > 5_000);
+        for q in [0.0, 0.1, 0.5, 0.95, 1.0] {
+            assert_eq!(quantile_of_all(&lists, q).to_bits(), quantile(&mut joined, q).to_bits(), "q {q}");
+        }
+        assert!(quantile_of_all(&[Vec::new()], 0.5).is_nan());
+    }
 
     #[test]
     fn residual_runs_and_summary() {
