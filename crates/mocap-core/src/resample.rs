@@ -6,6 +6,7 @@
 
 use crate::skeleton::Motion;
 use crate::take::MarkerTake;
+use glam::{Quat, Vec3};
 
 /// For a new frame index, the old frame before it and the weight of the one after.
 fn source(frame: usize, old_rate: f64, new_rate: f64, old_frames: usize) -> (usize, f32) {
@@ -109,27 +110,37 @@ impl MarkerTake {
 impl Motion {
     /// This motion at another frame rate (slerp for rotations, lerp for translations).
     pub fn resampled(&self, rate: f64) -> Motion {
-        self.clone().into_resampled(rate)
+        let sources = self.resampling(rate);
+        Motion {
+            frame_rate: rate,
+            joint_count: self.joint_count,
+            rotations: resample_rows(&self.rotations, self.joint_count, &sources, Quat::slerp),
+            translations: resample_rows(&self.translations, self.joint_count, &sources, Vec3::lerp),
+        }
     }
 
     /// [`Motion::resampled`], giving up this motion's rotations before its translations are
     /// resampled: an hour of a 24-joint body at 120 Hz is 290 MB, and both at once more.
     pub fn into_resampled(self, rate: f64) -> Motion {
+        let sources = self.resampling(rate);
+        let Motion { joint_count: n, rotations, translations, .. } = self;
+        let new_rotations = resample_rows(&rotations, n, &sources, Quat::slerp);
+        drop(rotations);
+        let new_translations = resample_rows(&translations, n, &sources, Vec3::lerp);
+        Motion { frame_rate: rate, joint_count: n, rotations: new_rotations, translations: new_translations }
+    }
+
+    /// For each frame at `rate`: the old frame before it, the one after, and the weight of
+    /// the one after.
+    fn resampling(&self, rate: f64) -> Vec<(usize, usize, f32)> {
         assert!(rate > 0.0 && self.frame_rate > 0.0, "frame rates must be positive");
-        let n = self.joint_count;
         let old_frames = self.frame_count();
-        let frames = frame_count(old_frames, self.frame_rate, rate);
-        let sources: Vec<(usize, usize, f32)> = (0..frames)
+        (0..frame_count(old_frames, self.frame_rate, rate))
             .map(|f| {
                 let (i, a) = source(f, self.frame_rate, rate, old_frames);
                 (i, (i + 1).min(old_frames - 1), a)
             })
-            .collect();
-        let Motion { rotations, translations, .. } = self;
-        let new_rotations = resample_rows(&rotations, n, &sources, |a, b, t| a.slerp(b, t));
-        drop(rotations);
-        let new_translations = resample_rows(&translations, n, &sources, |a, b, t| a.lerp(b, t));
-        Motion { frame_rate: rate, joint_count: n, rotations: new_rotations, translations: new_translations }
+            .collect()
     }
 }
 

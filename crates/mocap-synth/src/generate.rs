@@ -729,7 +729,7 @@ impl Synthesizer {
             )));
         }
         let rate = self.config.frame_rate;
-        let mut motion = if motion.frame_rate == rate { motion } else { motion.resampled(rate) };
+        let mut motion = if motion.frame_rate == rate { motion } else { motion.into_resampled(rate) };
         if let Some(max) = self.config.max_frames {
             let keep = (max as usize).min(motion.frame_count()) * motion.joint_count;
             motion.rotations.truncate(keep);
